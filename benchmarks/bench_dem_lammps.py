@@ -111,7 +111,11 @@ import time
 
 import numpy as np
 
-from bench_dem import dense_packing, numpy_pair_forces
+from bench_dem import dense_packing
+
+# the numpy reference of the step lives with the tests (one copy), a package of the repo root
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+from tests.dem.numpy_reference import numpy_pair_forces
 
 KN = 1.0e8          # N/m, for every contact (walls included)
 KAPPA = 4.0 / 3.0   # kn / ks

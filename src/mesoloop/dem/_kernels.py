@@ -16,10 +16,16 @@ Conventions shared by every kernel
   bitwise independent of the number of threads and of scheduling.
 - Walls: index 0 left (x = walls[0]), 1 right, 2 bottom (y = walls[2]), 3 top. The outward
   normal of wall w (from a particle towards the wall) is ``WALL_NX[w], WALL_NY[w]``.
+- The step kernels and :func:`measure` take the state as four named tuples of the engine's
+  arrays and scalars: :class:`Disks`, :class:`PairList`, :class:`WallSet`, :class:`Params`.
+- The contact laws (disk-disk and disk-wall) are written once, as small inlined functions
+  (:func:`pair_normal`, :func:`wall_normal`, :func:`shear_update`, :func:`coulomb`,
+  :func:`pair_force`) that the step kernels and :func:`measure` share.
 """
 
 import math
 import types
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -39,19 +45,210 @@ ST_BAD = 4
 # columns of the per-block output of the particle pass
 _NCOL = 10  # 0-3 wall force, 4-7 wall stiffness sum, 8 max displacement^2, 9 bad flag
 
+# The state the step kernels work on, in four objects (module level, so that numba's disk
+# cache can name their types). They hold references to the engine's arrays, so a kernel
+# writing into a field writes into the engine's state.
+Disks = namedtuple("Disks", ["pos", "vel", "omega", "radius", "mass", "inertia", "inv_mass",
+                             "inv_inertia", "ref_pos", "frc", "block_out"])
+Disks.__doc__ = """The disks, N of them, in nblocks = ceil(N / BLOCK) blocks.
 
-def _pair_forces(pos, vel, omega, nb_i, nb_j, pair_static, scratch, shear, pf, inv_kappa,
-                 mu, dt):
+pos, vel : (N, 2) float
+    Centres (m) and velocities (m/s) at the half step before.
+omega : (N,) float
+    rad/s, counter-clockwise.
+radius, mass, inertia, inv_mass, inv_inertia : (N,) float
+    m, kg, kg m^2 and their inverses.
+ref_pos : (N, 2) float
+    Centres at the last rebuild (for the rebuild trigger).
+frc : (3, N) float
+    Work array: force x, y and torque on each disk.
+block_out : (nblocks, _NCOL) float
+    Work array: what each block of disks reports to the step (see :func:`particle_pass`).
+"""
+
+PairList = namedtuple("PairList", ["start", "i", "j", "static", "rv_start", "rv_k", "shear",
+                                   "force", "scratch"])
+PairList.__doc__ = """The half neighbour list of M pairs (see the module notes).
+
+start : (N + 1,) int64
+    Particle i owns the pairs ``start[i]:start[i + 1]``.
+i, j : (M,) int64
+    The two disks of each pair, i < j.
+static : (3, M) float
+    R_i, R_j (m) and kn (N/m) of each pair, fixed while the list lives.
+rv_start : (N + 1,) int64; rv_k : (M,) int64
+    Reverse index: particle p is j in the pairs ``rv_k[rv_start[p]:rv_start[p + 1]]``.
+shear : (M,) float
+    Shear force history, N, along t = (-n_y, n_x).
+force : (4, M) float
+    Work array: ``(fx, fy, ti, tj)`` of each pair (force of j on i, torques on i and j).
+scratch : (6, M) float
+    Work array of the pair pass.
+"""
+
+WallSet = namedtuple("WallSet", ["coord", "vel", "mode", "target", "isteps", "vint", "force",
+                                 "stiffness", "shear", "cand_start", "cand", "ref"])
+WallSet.__doc__ = """The four walls (0 left, 1 right, 2 bottom, 3 top) and their contacts.
+
+coord, vel : (4,) float
+    Coordinates (m) and velocities along them (m/s).
+mode : (4,) int64
+    0 velocity, 1 servo (see :func:`run_steps`).
+target : (4,) float
+    m/s (velocity) or Pa (servo).
+isteps, vint : (4,) float
+    Integral time in steps of each servo's PI law, and its integral part (m/s).
+force, stiffness : (4,) float
+    Normal force on each wall (N) and the sum of its contact stiffnesses (N/m), last step.
+shear : (N, 4) float
+    Shear force history of each disk-wall contact, N, along t = (-n_wy, n_wx).
+cand_start : (nblocks + 1,) int64; cand : (K,) int64
+    The disks that may touch a wall before the next rebuild, per block.
+ref : (4,) float
+    Coordinates at the last rebuild.
+"""
+
+Params = namedtuple("Params", ["kn_wall", "inv_kappa", "mu", "mu_wall", "alpha", "gravity",
+                               "dt", "thickness", "gain", "vmax", "half_skin2", "wall_reach"])
+Params.__doc__ = """Scalar parameters of a run, all float.
+
+kn_wall : N/m, the normal stiffness of a disk-wall contact; inv_kappa : ks / kn;
+mu, mu_wall : Coulomb coefficients disk-disk and disk-wall; alpha : local damping;
+gravity : m/s^2 along -y; dt : s; thickness : m; gain, vmax : the servo law's gain and
+velocity cap (m/s); half_skin2 : (skin / 2)^2, m^2, and wall_reach : m, the rebuild
+triggers of the disks and of the walls.
+"""
+
+
+# ------------------------------------------------------------------------ the contact law
+# Each law is written once, here, and inlined where it is used: in the step kernels and in
+# measure (which clips the stored shear without incrementing it), so the forces measured
+# are those the step applies, to the last bit.
+
+@njit(cache=True, error_model="numpy", inline="always")
+def coulomb(fs, lim):
+    """``fs`` clipped to [-lim, lim] (the Coulomb limit, lim = mu Fn >= 0), N."""
+    return min(max(fs, -lim), lim)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def pair_normal(dx, dy, ri, rj, kn):
+    """Geometry and normal force of a disk-disk contact.
+
+    Parameters
+    ----------
+    dx, dy : float
+        Centre of j minus centre of i, m.
+    ri, rj, kn : float
+        Radii (m) and normal stiffness (N/m).
+
+    Returns
+    -------
+    c : float
+        1.0 if the disks overlap, else 0.0. Everything below is masked with it rather than
+        branched on, so that a loop over random pairs stays vectorised.
+    d : float
+        Centre distance, m. The unit normal from i to j is (dx, dy) / d; the caller forms
+        it: the step as ``dx * (1 / d)`` (one division, which vectorises), the records as
+        ``dx / d`` (the exact quotient they have always used, so that history values stay
+        bitwise what they were).
+    fn : float
+        Normal force, N (kn times the overlap; 0 when apart).
+    ov, ai, aj : float
+        Overlap (m, 0 when apart) and the lever arms R - overlap/2 of i and j (m).
+    """
+    rs = ri + rj
+    d2 = dx * dx + dy * dy
+    c = 1.0 if d2 < rs * rs else 0.0
+    d = math.sqrt(d2)
+    ov = (rs - d) * c
+    fn = kn * ov
+    return c, d, fn, ov, ri - 0.5 * ov, rj - 0.5 * ov
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def pair_force(fn, fs, nx, ny):
+    """Force of j on i, N, from the normal and shear forces (fs along t = (-ny, nx))."""
+    return -fn * nx - fs * ny, -fn * ny + fs * nx
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def wall_normal(x, y, r, walls, w, kn_wall):
+    """Gap, normal force and lever arm of disk (x, y, r) against wall w.
+
+    Parameters
+    ----------
+    x, y, r : float
+        Centre and radius of the disk, m.
+    walls : (4,) float
+        Wall coordinates, m.
+    w : int
+        0 left, 1 right, 2 bottom, 3 top.
+    kn_wall : float
+        N/m.
+
+    Returns
+    -------
+    gap : float
+        m; the disk touches the wall when ``gap < 0``.
+    fn, a : float
+        Normal force (N) and lever arm R - overlap (m); meaningful only when touching.
+    """
+    if w == 0:
+        gap = x - walls[0] - r
+    elif w == 1:
+        gap = walls[1] - x - r
+    elif w == 2:
+        gap = y - walls[2] - r
+    else:
+        gap = walls[3] - y - r
+    ov = -gap
+    return gap, kn_wall * ov, r - ov
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def shear_update(stored, kn, inv_kappa, vs, dt, c, mu, fn):
+    """The incremental shear force with the Coulomb limit, N.
+
+    ``(stored + ks vs dt) c`` (ks = kn inv_kappa; vs the tangential velocity of the contact
+    point, m/s; c the touch mask, 1.0 or 0.0) clipped to mu fn.
+    """
+    return coulomb((stored + kn * inv_kappa * vs * dt) * c, mu * fn)
+
+
+def _pair_forces(disks, pairs, prm):
     """Forces of every listed pair at the current positions; updates the shear history.
 
-    Writes, for pair k = (i, j), ``pf[:, k] = (fx, fy, ti, tj)``: the force exerted by j on
-    i and the torques the shear force puts on i and on j. Pairs not touching get zeros and
-    lose their shear history. ``pair_static[:, k] = (R_i, R_j, kn)`` is fixed while the list
-    lives. In blocks of ``PAIR_BLOCK`` pairs (for the threads), two loops: the first gathers
-    what the pair needs from its two disks into ``scratch`` (6, M) (indirect loads, which
+    Parameters
+    ----------
+    disks : Disks
+        Read: ``pos``, ``vel``, ``omega``.
+    pairs : PairList
+        Writes, for pair k = (i, j), ``force[:, k] = (fx, fy, ti, tj)``: the force exerted by
+        j on i and the torques the shear force puts on i and on j; updates ``shear``. Pairs
+        not touching get zeros and lose their shear history.
+    prm : Params
+        Read: ``inv_kappa``, ``mu``, ``dt``.
+
+    Notes
+    -----
+    In blocks of ``PAIR_BLOCK`` pairs (for the threads), two loops: the first gathers what
+    the pair needs from its two disks into ``pairs.scratch`` (6, M) (indirect loads, which
     the compiler does not vectorise), the second does the contact law on contiguous arrays,
     which it vectorises; one loop doing both runs at about 1.3 times the time.
     """
+    pos = disks.pos
+    vel = disks.vel
+    omega = disks.omega
+    nb_i = pairs.i
+    nb_j = pairs.j
+    static = pairs.static
+    shear = pairs.shear
+    pf = pairs.force
+    scratch = pairs.scratch
+    inv_kappa = prm.inv_kappa
+    mu = prm.mu
+    dt = prm.dt
     m = nb_j.shape[0]
     nblocks = (m + PAIR_BLOCK - 1) // PAIR_BLOCK
     for b in prange(nblocks):
@@ -66,69 +263,92 @@ def _pair_forces(pos, vel, omega, nb_i, nb_j, pair_static, scratch, shear, pf, i
             scratch[3, k] = vel[j, 1] - vel[i, 1]
             scratch[4, k] = omega[i]
             scratch[5, k] = omega[j]
-        _contact_law(lo, hi, scratch, pair_static, shear, pf, inv_kappa, mu, dt)
+        _contact_law(lo, hi, scratch, static, shear, pf, inv_kappa, mu, dt)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _contact_law(lo, hi, g, pair_static, shear, pf, inv_kappa, mu, dt):
-    """The linear contact law on pairs ``lo:hi`` from the gathered ``g`` (no indirection)."""
+def _contact_law(lo, hi, g, static, shear, pf, inv_kappa, mu, dt):
+    """The disk-disk law on pairs ``lo:hi`` from the gathered ``g`` (no indirection)."""
     # an unsigned index: numba then emits no wraparound test for negative indices, which
     # would keep the loop from being vectorised
     for k in range(np.uint64(lo), np.uint64(hi)):
+        kn = static[2, k]
         dx = g[0, k]
         dy = g[1, k]
-        ri = pair_static[0, k]
-        rj = pair_static[1, k]
-        kn = pair_static[2, k]
-        rs = ri + rj
-        d2 = dx * dx + dy * dy
-        # computed for every listed pair and masked: whether a pair touches is random, and
-        # a branch would stop the loop from being vectorised
-        c = 1.0 if d2 < rs * rs else 0.0
-        d = math.sqrt(d2)
+        c, d, fn, _, ai, aj = pair_normal(dx, dy, static[0, k], static[1, k], kn)
         inv_d = 1.0 / d
         nx = dx * inv_d
         ny = dy * inv_d
-        ov = (rs - d) * c
-        fn = kn * ov
-        ai = ri - 0.5 * ov
-        aj = rj - 0.5 * ov
         # tangent t = (-ny, nx); tangential velocity of j's contact point relative to i's
         vs = g[3, k] * nx - g[2, k] * ny - g[5, k] * aj - g[4, k] * ai
-        fs = (shear[k] + kn * inv_kappa * vs * dt) * c
-        lim = mu * fn
-        fs = min(max(fs, -lim), lim)
+        fs = shear_update(shear[k], kn, inv_kappa, vs, dt, c, mu, fn)
         shear[k] = fs
-        pf[0, k] = -fn * nx - fs * ny
-        pf[1, k] = -fn * ny + fs * nx
+        fx, fy = pair_force(fn, fs, nx, ny)
+        pf[0, k] = fx
+        pf[1, k] = fy
         pf[2, k] = ai * fs
         pf[3, k] = aj * fs
 
 
-def _particle_pass(pos, vel, omega, radius, mass, inv_mass, inv_inertia, nb_start, rv_start,
-                   rv_k, pf, frc, wall_cand_start, wall_cand, walls, wshear, kn_wall,
-                   inv_kappa, mu_wall, alpha, gravity, dt, ref_pos, block_out):
+def _particle_pass(disks, pairs, walls, prm):
     """Gather forces, add wall contacts, damping and gravity, and advance one step.
 
+    Parameters
+    ----------
+    disks : Disks
+        Advanced in place (``pos``, ``vel``, ``omega``); ``frc`` is scratch and
+        ``block_out`` receives each block's report (below).
+    pairs : PairList
+        Read: ``start``, ``rv_start``, ``rv_k`` and the pair forces ``force``.
+    walls : WallSet
+        Read: ``coord``, ``cand_start``, ``cand``; updates ``shear``.
+    prm : Params
+        Read: ``kn_wall``, ``inv_kappa``, ``mu_wall``, ``alpha``, ``gravity``, ``dt``.
+
+    Notes
+    -----
     Leapfrog as in PFC: v(t + dt/2) = v(t - dt/2) + (F + F_d)/m dt, x(t + dt) = x(t) +
     v(t + dt/2) dt, with the local damping F_d = -alpha |F| sign(v(t - dt/2)) on x, y and the
-    rotation. Particle p gathers its own pairs ``pf[:, nb_start[p]:nb_start[p + 1]]`` (the
+    rotation. Particle p gathers its own pairs ``force[:, start[p]:start[p + 1]]`` (the
     force on it, torque row 2), then the pairs where it is j,
     ``rv_k[rv_start[p]:rv_start[p + 1]]`` in ascending k (minus the force, torque row 3): a
-    fixed order. Only the disks listed in ``wall_cand`` (those of block b at
-    ``wall_cand_start[b]:wall_cand_start[b + 1]``) can touch a wall before the next rebuild.
+    fixed order. Only the disks listed in ``walls.cand`` (those of block b at
+    ``cand_start[b]:cand_start[b + 1]``) can touch a wall before the next rebuild.
     ``block_out[b]`` receives, for block b: the normal force each wall takes from the block's
     disks (cols 0-3), the sum of their wall-contact stiffness (4-7), the largest squared
     displacement since ``ref_pos`` (8) and 1.0 if a disk has a non-finite position or its
-    centre crossed a wall (9). ``frc`` (3, N) is scratch.
+    centre crossed a wall (9).
     """
+    pos = disks.pos
+    vel = disks.vel
+    omega = disks.omega
+    radius = disks.radius
+    mass = disks.mass
+    inv_mass = disks.inv_mass
+    inv_inertia = disks.inv_inertia
+    ref_pos = disks.ref_pos
+    frc = disks.frc
+    block_out = disks.block_out
+    nb_start = pairs.start
+    rv_start = pairs.rv_start
+    rv_k = pairs.rv_k
+    pf = pairs.force
+    coord = walls.coord
+    wshear = walls.shear
+    wall_cand_start = walls.cand_start
+    wall_cand = walls.cand
+    kn_wall = prm.kn_wall
+    inv_kappa = prm.inv_kappa
+    mu_wall = prm.mu_wall
+    alpha = prm.alpha
+    gravity = prm.gravity
+    dt = prm.dt
     n = pos.shape[0]
     nblocks = block_out.shape[0]
-    ks_wall = kn_wall * inv_kappa
-    xl = walls[0]
-    xr = walls[1]
-    yb = walls[2]
-    yt = walls[3]
+    xl = coord[0]
+    xr = coord[1]
+    yb = coord[2]
+    yt = coord[3]
     for b in prange(nblocks):
         lo = b * BLOCK
         hi = min(n, lo + BLOCK)
@@ -162,35 +382,21 @@ def _particle_pass(pos, vel, omega, radius, mass, inv_mass, inv_inertia, nb_star
             y = pos[i, 1]
             r = radius[i]
             for w in range(4):
-                if w == 0:
-                    gap = x - xl - r
-                elif w == 1:
-                    gap = xr - x - r
-                elif w == 2:
-                    gap = y - yb - r
-                else:
-                    gap = yt - y - r
+                gap, fn, a = wall_normal(x, y, r, coord, w, kn_wall)
                 if gap >= 0.0:
                     wshear[i, w] = 0.0
                     continue
                 nwx = WALL_NX[w]
                 nwy = WALL_NY[w]
-                ov = -gap
-                fn = kn_wall * ov
                 frc[0, i] -= fn * nwx
                 frc[1, i] -= fn * nwy
                 if mu_wall > 0.0:
-                    a = r - ov
                     tx = -nwy
                     ty = nwx
                     # the wall moves along its normal only: no tangential wall velocity
                     vs = -(vel[i, 0] * tx + vel[i, 1] * ty) - omega[i] * a
-                    fs = wshear[i, w] + ks_wall * vs * dt
-                    lim = mu_wall * fn
-                    if fs > lim:
-                        fs = lim
-                    elif fs < -lim:
-                        fs = -lim
+                    fs = shear_update(wshear[i, w], kn_wall, inv_kappa, vs, dt, 1.0, mu_wall,
+                                      fn)
                     wshear[i, w] = fs
                     frc[0, i] += fs * tx
                     frc[1, i] += fs * ty
@@ -277,53 +483,68 @@ particle_pass_serial = njit(cache=True, error_model="numpy")(_twin(_particle_pas
 
 
 @njit(cache=True, error_model="numpy")
-def run_steps(pos, vel, omega, radius, mass, inv_mass, inv_inertia, nb_i, nb_j, pair_static,
-              nb_start, rv_start, rv_k, shear, pf, scratch, frc, wall_cand_start, wall_cand,
-              walls, wall_vel, wshear, ref_pos, ref_walls, block_out, wall_mode, wall_target,
-              wall_force, wall_stiff, wall_isteps, wall_vint, kn_wall, inv_kappa, mu,
-              mu_wall, alpha, gravity, dt, thickness, gain, vmax, half_skin2, wall_reach,
-              stop_height, max_steps, parallel):
+def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     """Advance up to ``max_steps`` steps; stop early on an event.
 
-    Each step: pair forces, particle pass, then the walls (threaded kernels when
-    ``parallel``, their serial twins otherwise: the same numbers either way). Wall w is moved
-    with velocity ``wall_target[w]`` (m/s along its coordinate) when ``wall_mode[w] == 0``,
-    and by the servo
-    law towards the stress ``wall_target[w]`` (Pa) when ``wall_mode[w] == 1``:
-    inward speed = G (sigma_target - sigma_measured), G = gain L t / (sum k_n dt), capped at
-    ``vmax`` (and equal to ``vmax`` while the wall touches nothing). Where
-    ``wall_isteps[w] > 0`` an integral part is added: ``wall_vint[w]`` grows each step by
-    the proportional speed over ``wall_isteps[w]`` (a PI law with an integral time of that
-    many steps), so a wall that must keep moving does so without a standing stress error.
-
-    A rebuild is asked for when a disk has moved more than ``sqrt(half_skin2)`` or a wall
-    more than ``wall_reach`` since the list was built (``ref_pos``, ``ref_walls``): the
-    lists of disk pairs and of disks near the walls (:func:`wall_candidates`) hold every
-    contact until then. ``scratch`` (6, M) and ``frc`` (3, N) are work arrays.
+    Parameters
+    ----------
+    disks : Disks
+    pairs : PairList
+    walls : WallSet
+        Updated in place, as the rest of the state.
+    prm : Params
+    stop_height : float
+        m; stop after the step at which ``walls.coord[3] - walls.coord[2] <= stop_height``.
+    max_steps : int
+    parallel : bool
+        Threaded kernels, or their serial twins: the same numbers either way.
 
     Returns
     -------
     steps : int
         Steps done.
     status : int
-        Bits: 1 the neighbour list must be rebuilt, 2 the height ``walls[3] - walls[2]``
-        reached ``stop_height``, 4 a disk went bad (non-finite or out of the box).
+        Bits: 1 the neighbour list must be rebuilt, 2 the height reached ``stop_height``,
+        4 a disk went bad (non-finite or out of the box).
+
+    Notes
+    -----
+    Each step: pair forces, particle pass, then the walls. Wall w is moved with velocity
+    ``target[w]`` (m/s along its coordinate) when ``mode[w] == 0``, and by the servo law
+    towards the stress ``target[w]`` (Pa) when ``mode[w] == 1``: inward speed =
+    G (sigma_target - sigma_measured), G = gain L t / (sum k_n dt), capped at ``vmax`` (and
+    equal to ``vmax`` while the wall touches nothing). Where ``isteps[w] > 0`` an integral
+    part is added: ``vint[w]`` grows each step by the proportional speed over ``isteps[w]``
+    (a PI law with an integral time of that many steps), so a wall that must keep moving
+    does so without a standing stress error.
+
+    A rebuild is asked for when a disk has moved more than ``sqrt(half_skin2)`` or a wall
+    more than ``wall_reach`` since the list was built (``disks.ref_pos``, ``walls.ref``):
+    the lists of disk pairs and of disks near the walls (:func:`wall_candidates`) hold every
+    contact until then.
     """
+    block_out = disks.block_out
+    coord = walls.coord
+    wall_vel = walls.vel
+    wall_mode = walls.mode
+    wall_target = walls.target
+    wall_isteps = walls.isteps
+    wall_vint = walls.vint
+    wall_force = walls.force
+    wall_stiff = walls.stiffness
+    ref_walls = walls.ref
+    dt = prm.dt
+    thickness = prm.thickness
+    gain = prm.gain
+    vmax = prm.vmax
     nblocks = block_out.shape[0]
     for s in range(max_steps):
         if parallel:
-            pair_forces(pos, vel, omega, nb_i, nb_j, pair_static, scratch, shear, pf,
-                        inv_kappa, mu, dt)
-            particle_pass(pos, vel, omega, radius, mass, inv_mass, inv_inertia, nb_start,
-                          rv_start, rv_k, pf, frc, wall_cand_start, wall_cand, walls, wshear,
-                          kn_wall, inv_kappa, mu_wall, alpha, gravity, dt, ref_pos, block_out)
+            pair_forces(disks, pairs, prm)
+            particle_pass(disks, pairs, walls, prm)
         else:
-            pair_forces_serial(pos, vel, omega, nb_i, nb_j, pair_static, scratch, shear, pf,
-                               inv_kappa, mu, dt)
-            particle_pass_serial(pos, vel, omega, radius, mass, inv_mass, inv_inertia,
-                                 nb_start, rv_start, rv_k, pf, frc, wall_cand_start,
-                                 wall_cand, walls, wshear, kn_wall, inv_kappa, mu_wall, alpha,
-                                 gravity, dt, ref_pos, block_out)
+            pair_forces_serial(disks, pairs, prm)
+            particle_pass_serial(disks, pairs, walls, prm)
         maxd2 = 0.0
         bad = 0.0
         for w in range(4):
@@ -337,8 +558,8 @@ def run_steps(pos, vel, omega, radius, mass, inv_mass, inv_inertia, nb_i, nb_j, 
                 maxd2 = block_out[b, 8]
             if block_out[b, 9] > bad:
                 bad = block_out[b, 9]
-        height = walls[3] - walls[2]
-        width = walls[1] - walls[0]
+        height = coord[3] - coord[2]
+        width = coord[1] - coord[0]
         for w in range(4):
             if wall_mode[w] == 0:
                 wall_vel[w] = wall_target[w]
@@ -363,16 +584,16 @@ def run_steps(pos, vel, omega, radius, mass, inv_mass, inv_inertia, nb_i, nb_j, 
                 # inward is +x for the left wall, -x for the right, +y bottom, -y top
                 wall_vel[w] = -u * (WALL_NX[w] + WALL_NY[w])
         for w in range(4):
-            walls[w] += wall_vel[w] * dt
+            coord[w] += wall_vel[w] * dt
         status = 0
         if bad > 0.0:
             status |= ST_BAD
-        if maxd2 > half_skin2:
+        if maxd2 > prm.half_skin2:
             status |= ST_REBUILD
         for w in range(4):
-            if abs(walls[w] - ref_walls[w]) > wall_reach:
+            if abs(coord[w] - ref_walls[w]) > prm.wall_reach:
                 status |= ST_REBUILD
-        if walls[3] - walls[2] <= stop_height:
+        if coord[3] - coord[2] <= stop_height:
             status |= ST_HEIGHT
         if status != 0:
             return s + 1, status
@@ -571,14 +792,25 @@ def wall_candidates(pos, radius, walls, reach, nblocks):
 
 
 @njit(cache=True, error_model="numpy")
-def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static, shear, walls,
-            wshear, kn_wall, inv_kappa, mu, mu_wall, gravity):
+def measure(disks, pairs, walls, prm):
     """Contact forces and sums at the current state (serial: called only for records).
 
-    The normal stiffness of pair k is ``pair_static[2, k]`` (:func:`pair_arrays`).
+    Parameters
+    ----------
+    disks : Disks
+        Read: ``pos``, ``vel``, ``omega``, ``radius``, ``mass``, ``inertia``.
+    pairs : PairList
+        Read: ``start``, ``j``, ``static`` (radii and kn per pair, :func:`pair_arrays`),
+        ``shear``.
+    walls : WallSet
+        Read: ``coord``, ``shear``.
+    prm : Params
+        Read: ``kn_wall``, ``inv_kappa``, ``mu``, ``mu_wall``, ``gravity``.
 
     Normal forces come from the current overlaps and shear forces from the stored history,
-    clipped to the Coulomb limit of the current normal force.
+    clipped to the Coulomb limit of the current normal force, with the laws of the step
+    (:func:`pair_normal`, :func:`wall_normal`, :func:`coulomb`). Every disk is checked
+    against the walls (not only the disks near them).
 
     Returns
     -------
@@ -595,6 +827,23 @@ def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static,
         kinetic energy, elastic energy, sum |net force| over particles, sum |contact force|
         over contacts, number of contacts (disk-disk and wall), total momentum is not here.
     """
+    pos = disks.pos
+    vel = disks.vel
+    omega = disks.omega
+    radius = disks.radius
+    mass = disks.mass
+    inertia = disks.inertia
+    nb_start = pairs.start
+    nb_j = pairs.j
+    static = pairs.static
+    shear = pairs.shear
+    coord = walls.coord
+    wshear = walls.shear
+    kn_wall = prm.kn_wall
+    inv_kappa = prm.inv_kappa
+    mu = prm.mu
+    mu_wall = prm.mu_wall
+    gravity = prm.gravity
     n = pos.shape[0]
     m = nb_j.shape[0]
     flag = np.zeros(m, np.bool_)
@@ -602,13 +851,12 @@ def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static,
     for i in range(n):
         for k in range(nb_start[i], nb_start[i + 1]):
             j = nb_j[k]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            rs = radius[i] + radius[j]
-            if dx * dx + dy * dy < rs * rs:
+            touch, _, _, _, _, _ = pair_normal(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1],
+                                               static[0, k], static[1, k], static[2, k])
+            if touch > 0.0:
                 flag[k] = True
                 count += 1
-    pairs = np.empty((count, 2), np.int64)
+    pairs_out = np.empty((count, 2), np.int64)
     fn_out = np.empty(count)
     fs_out = np.empty(count)
     net = np.zeros((n, 2))
@@ -623,19 +871,12 @@ def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static,
             j = nb_j[k]
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
-            d = math.sqrt(dx * dx + dy * dy)
+            kn = static[2, k]
+            _, d, fn, ov, _, _ = pair_normal(dx, dy, static[0, k], static[1, k], kn)
             nx = dx / d
             ny = dy / d
-            ov = radius[i] + radius[j] - d
-            kn = pair_static[2, k]
-            fn = kn * ov
-            fs = shear[k]
-            lim = mu * fn
-            fs = min(max(fs, -lim), lim)
-            tx = -ny
-            ty = nx
-            fxi = -fn * nx + fs * tx
-            fyi = -fn * ny + fs * ty
+            fs = coulomb(shear[k], mu * fn)
+            fxi, fyi = pair_force(fn, fs, nx, ny)
             net[i, 0] += fxi
             net[i, 1] += fyi
             net[j, 0] -= fxi
@@ -649,18 +890,15 @@ def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static,
             if fs != 0.0:
                 elastic += 0.5 * fs * fs / (kn * inv_kappa)
             sum_fc += math.sqrt(fn * fn + fs * fs)
-            pairs[c, 0] = i
-            pairs[c, 1] = j
+            pairs_out[c, 0] = i
+            pairs_out[c, 1] = j
             fn_out[c] = fn
             fs_out[c] = fs
             c += 1
     wcount = 0
     for i in range(n):
         for w in range(4):
-            if w < 2:
-                gap = WALL_NX[w] * (walls[w] - pos[i, 0]) - radius[i]
-            else:
-                gap = WALL_NY[w] * (walls[w] - pos[i, 1]) - radius[i]
+            gap, fn, a = wall_normal(pos[i, 0], pos[i, 1], radius[i], coord, w, kn_wall)
             if gap < 0.0:
                 wcount += 1
     wpairs = np.empty((wcount, 2), np.int64)
@@ -670,26 +908,17 @@ def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static,
     c = 0
     for i in range(n):
         for w in range(4):
-            nwx = WALL_NX[w]
-            nwy = WALL_NY[w]
-            if w < 2:
-                gap = nwx * (walls[w] - pos[i, 0]) - radius[i]
-            else:
-                gap = nwy * (walls[w] - pos[i, 1]) - radius[i]
+            gap, fn, a = wall_normal(pos[i, 0], pos[i, 1], radius[i], coord, w, kn_wall)
             if gap >= 0.0:
                 continue
             ov = -gap
-            fn = kn_wall * ov
-            fs = wshear[i, w]
-            lim = mu_wall * fn
-            fs = min(max(fs, -lim), lim)
-            tx = -nwy
-            ty = nwx
-            fxi = -fn * nwx + fs * tx
-            fyi = -fn * nwy + fs * ty
+            nwx = WALL_NX[w]
+            nwy = WALL_NY[w]
+            fs = coulomb(wshear[i, w], mu_wall * fn)
+            # the wall is the partner, along the outward normal (nwx, nwy)
+            fxi, fyi = pair_force(fn, fs, nwx, nwy)
             net[i, 0] += fxi
             net[i, 1] += fyi
-            a = radius[i] - ov
             lx = a * nwx
             ly = a * nwy
             love[0, 0] -= lx * fxi
@@ -714,7 +943,7 @@ def measure(pos, vel, omega, radius, mass, inertia, nb_start, nb_j, pair_static,
         kinetic += 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
         kinetic += 0.5 * inertia[i] * omega[i] ** 2
     sums = np.array([kinetic, elastic, sum_net, sum_fc, float(count + wcount), 0.0])
-    return pairs, fn_out, fs_out, wpairs, wfn, wfs, wall_force, love, sums
+    return pairs_out, fn_out, fs_out, wpairs, wfn, wfs, wall_force, love, sums
 
 
 @njit(cache=True, error_model="numpy")
