@@ -9,10 +9,9 @@ are counted apart (``n_small``, ``area_small``) and are in neither denominator.
 
 import numpy as np
 
-__all__ = ["LOOP_TYPES", "loop_types", "loop_indexes", "index_columns"]
+from .rundir import AREA_COLUMNS, LOOP_TYPES, NUMBER_COLUMNS
 
-#: The four loop types, in the paper's order.
-LOOP_TYPES = ("L3", "L4", "L5", "L6+")
+__all__ = ["LOOP_TYPES", "loop_types", "loop_indexes", "index_columns"]
 
 _NAMES = np.array(["L<3", "L3", "L4", "L5", "L6+"])
 
@@ -90,8 +89,8 @@ def index_columns(indexes):
         (fractions in [0, 1]).
     """
     row = {"n_loops": indexes["n_loops"], "n_small": indexes["n_small"]}
-    for t in LOOP_TYPES:
-        row[f"omega_{t[1:]}"] = indexes["number_fraction"][t]
-    for t in LOOP_TYPES:
-        row[f"A_{t[1:]}"] = indexes["area_fraction"][t]
+    for t, col in zip(LOOP_TYPES, NUMBER_COLUMNS):
+        row[col] = indexes["number_fraction"][t]
+    for t, col in zip(LOOP_TYPES, AREA_COLUMNS):
+        row[col] = indexes["area_fraction"][t]
     return row

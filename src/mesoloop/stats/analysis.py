@@ -8,6 +8,7 @@ import pandas as pd
 
 from .._io import provenance, write_csv, write_json
 from ..errors import InputError
+from ..rundir import PCA_FILE, REGRESSION_FILE
 from .pca import MULTICOLLINEAR_R, PCAResult, PearsonResult, pca, pearson_matrix
 from .regression import regress
 from .table import INDEX_COLUMNS, STRAIN_COLUMNS, IndexTable
@@ -16,8 +17,8 @@ __all__ = ["Analysis", "analyse_table", "write_analysis", "OUTPUT_FILES"]
 
 #: Files that :func:`write_analysis` writes (regression files once per macro column).
 OUTPUT_FILES = (
-    "pca.json",
-    "regression.json",
+    PCA_FILE,
+    REGRESSION_FILE,
     "correlation.csv",
     "total_variance.csv",
     "unrotated_loadings.csv",
@@ -194,6 +195,20 @@ def analyse_table(
     return Analysis(table, pear, res, regs, float(strain_scale))
 
 
+def _stale_outputs(out, keep):
+    """Files in ``out`` that an earlier :func:`write_analysis` wrote and this one does not.
+
+    They are the files of :data:`OUTPUT_FILES` (the per-column patterns included): e.g. the
+    regression of a macro column that the new table no longer has. Any other file of the
+    folder is the user's and is left alone.
+    """
+    import fnmatch
+
+    patterns = [f.replace("<column>", "*") for f in OUTPUT_FILES]
+    return [p for p in out.iterdir() if p.is_file() and p.name not in keep
+            and any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns)]
+
+
 def write_analysis(analysis, out_dir, **parameters):
     """Write ``pca.json``, ``regression.json`` and every table as CSV into ``out_dir``.
 
@@ -201,7 +216,9 @@ def write_analysis(analysis, out_dir, **parameters):
     ----------
     analysis : Analysis
     out_dir : str or os.PathLike
-        Created if missing; existing files of the same names are replaced (atomically).
+        Created if missing; existing files of the same names are replaced (atomically),
+        and the tables of an earlier analysis that this one does not have are removed, so
+        the folder holds one analysis, complete.
     **parameters
         Recorded in the JSON files' ``provenance`` (e.g. the command-line options).
 
@@ -221,10 +238,12 @@ def write_analysis(analysis, out_dir, **parameters):
     tables = analysis.tables()
     written = []
     for fname, frame in tables.items():
-        write_csv(out / fname, frame)
+        write_csv(out / fname, frame, durable=True)
         written.append(out / fname)
-    write_json(out / "regression.json", reg_json)
-    written.append(out / "regression.json")
-    write_json(out / "pca.json", pca_json)
-    written.append(out / "pca.json")
+    write_json(out / REGRESSION_FILE, reg_json, durable=True)
+    written.append(out / REGRESSION_FILE)
+    write_json(out / PCA_FILE, pca_json, durable=True)
+    written.append(out / PCA_FILE)
+    for stale in _stale_outputs(out, {p.name for p in written}):
+        stale.unlink()
     return written

@@ -1,0 +1,380 @@
+"""The run directory, the contract between the stages: its one owner.
+
+Every stage that writes or reads a run directory takes the names from here: the file
+names, the columns of ``history.csv``, ``snapshots/index.csv`` and ``indexes.csv``, the
+loop-method names, and the snapshot schema with its one writer (:func:`write_snapshot`) and
+its one reader (:func:`read_snapshot_arrays`). Nothing here imports a stage::
+
+    RUN/
+      config.toml           CONFIG            the full resolved parameters
+      history.csv           HISTORY           HISTORY_COLUMNS, one row per record
+      snapshots/NNNNN.npz   snapshot_path(k)  SNAPSHOT_FIELDS
+      snapshots/index.csv   SNAPSHOT_INDEX    SNAPSHOT_INDEX_COLUMNS
+      checkpoint/state.npz  CHECKPOINT        engine and protocol state for --resume
+      images/NNNNN.png      image_path(k)     rendered contact-network images
+      loops/NNNNN_graph.csv, loops/NNNNN_image.csv   loop tables per snapshot and source
+      indexes.csv           INDEXES           one row per snapshot and METHODS entry
+      indexes.json          INDEXES_META      provenance of indexes.csv
+      stats/                STATS_DIR         pca.json, regression.json, tables as CSV
+      report.html, figures/ REPORT, FIGURES_DIR
+
+Conventions (the project's design notes): SI units, compression positive, axial strain
+positive in compression, volumetric strain positive for dilation, q = sigma1 - sigma3.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import _io
+from .errors import InputError
+
+__all__ = [
+    "CONFIG", "HISTORY", "SNAPSHOTS_DIR", "SNAPSHOT_INDEX", "CHECKPOINT_DIR", "CHECKPOINT",
+    "IMAGES_DIR", "LOOPS_DIR", "INDEXES", "INDEXES_META", "STATS_DIR", "PCA_FILE",
+    "REGRESSION_FILE", "PCA", "REGRESSION", "GRAPH", "GRAPH_JUNCTIONS", "IMAGE", "IMAGE_BENDS",
+    "REPORT", "FIGURES_DIR", "LOCK",
+    "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
+    "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
+    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS",
+    "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
+    "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "RunLock", "clean_parts",
+    "check_new_run",
+]
+
+# -- file names (relative to the run directory) ---------------------------------------------
+CONFIG = "config.toml"
+HISTORY = "history.csv"
+SNAPSHOTS_DIR = "snapshots"
+SNAPSHOT_INDEX = f"{SNAPSHOTS_DIR}/index.csv"
+CHECKPOINT_DIR = "checkpoint"
+CHECKPOINT = f"{CHECKPOINT_DIR}/state.npz"
+IMAGES_DIR = "images"
+LOOPS_DIR = "loops"
+INDEXES = "indexes.csv"
+INDEXES_META = "indexes.json"
+STATS_DIR = "stats"
+#: The statistics' summaries, in ``RUN/stats/`` or any folder ``mesoloop stats`` writes.
+PCA_FILE = "pca.json"
+REGRESSION_FILE = "regression.json"
+PCA = f"{STATS_DIR}/{PCA_FILE}"
+REGRESSION = f"{STATS_DIR}/{REGRESSION_FILE}"
+REPORT = "report.html"
+FIGURES_DIR = "figures"
+#: The lock file a writing command holds for its whole life.
+LOCK = ".mesoloop.lock"
+
+# -- history.csv ------------------------------------------------------------------------
+#: Columns of ``history.csv``, in order (see :mod:`mesoloop.dem.biaxial` for each measure).
+HISTORY_COLUMNS = (
+    "time", "step", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "q",
+    "coordination_number", "n_contacts", "n_rattlers", "stage", "sigma1_bottom",
+    "love_xx", "love_yy", "love_xy", "unbalanced_ratio",
+    # appended later; definitions in mesoloop.fabric and mesoloop.dem.biaxial
+    "sin_phi_walls", "sin_phi_love", "area_fraction", "void_ratio",
+    "mechanical_coordination_number", "fabric_xx", "fabric_yy", "fabric_xy",
+    "fabric_anisotropy", "fabric_angle", "force_fabric_anisotropy", "force_anisotropy",
+    "kinetic_energy",
+)
+#: The integer columns of ``history.csv``; ``stage`` is text, the others float.
+HISTORY_INT_COLUMNS = ("step", "n_contacts", "n_rattlers")
+#: The columns of ``history.csv`` that hold numbers (all but ``stage``).
+HISTORY_NUMERIC_COLUMNS = tuple(c for c in HISTORY_COLUMNS if c != "stage")
+#: Values of the ``stage`` column (``done``: the state after the last record).
+STAGES = ("isotropic", "biaxial", "done")
+
+#: Columns of ``snapshots/index.csv``.
+SNAPSHOT_INDEX_COLUMNS = ("file", "step", "time", "axial_strain", "volumetric_strain", "q")
+
+# -- indexes.csv ------------------------------------------------------------------------
+#: The four loop types, in the paper's order.
+LOOP_TYPES = ("L3", "L4", "L5", "L6+")
+#: Number fractions omega_i = N_i / N_l of the loop types (columns of ``indexes.csv``).
+NUMBER_COLUMNS = tuple(f"omega_{t[1:]}" for t in LOOP_TYPES)
+#: Area fractions A_i = S_i / S_T of the loop types.
+AREA_COLUMNS = tuple(f"A_{t[1:]}" for t in LOOP_TYPES)
+#: The eight meso-structural indexes in the order of the paper's Table 2.
+INDEX_COLUMNS = NUMBER_COLUMNS + AREA_COLUMNS
+#: Macro-mechanical columns (SI; strains as fractions) regressed on the component scores.
+MACRO_COLUMNS = ("axial_strain", "volumetric_strain", "q")
+#: The macro columns that are strains.
+STRAIN_COLUMNS = ("axial_strain", "volumetric_strain")
+
+#: The loop methods of ``indexes.csv`` (column ``method``).
+GRAPH, GRAPH_JUNCTIONS, IMAGE, IMAGE_BENDS = "graph", "graph_junctions", "image", "image_bends"
+#: What each method's sides count.
+METHOD_DEFINITIONS = {
+    GRAPH: "exact loops from contact data; sides = particles around the loop",
+    GRAPH_JUNCTIONS: "exact loops from contact data; sides = particles with 3 or more "
+                     "contacts around the loop (what an image shows)",
+    IMAGE: "loops recognised from the contact-network images (Q-Y junction corners)",
+    IMAGE_BENDS: "loops recognised from the images, bends counted as corners",
+}
+METHODS = tuple(METHOD_DEFINITIONS)
+
+
+# -- snapshots --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SnapshotField:
+    """One array of a snapshot file.
+
+    Attributes
+    ----------
+    name : str
+    shape : tuple
+        With ``"N"`` (particles), ``"M"`` (disk-disk contacts), ``"K"`` (wall contacts) or
+        integers; ``()`` for a scalar.
+    kind : {"f", "i"}
+        Float or integer.
+    required : bool
+        Whether a reader needs it (user-made snapshots may hold only the required ones).
+    doc : str
+        Meaning and unit.
+    """
+
+    name: str
+    shape: tuple
+    kind: str
+    required: bool
+    doc: str
+
+
+#: The arrays of ``snapshots/NNNNN.npz``, in the order they are written.
+SNAPSHOT_FIELDS = (
+    SnapshotField("position", ("N", 2), "f", True, "disk centres, m"),
+    SnapshotField("radius", ("N",), "f", True, "radii, m"),
+    SnapshotField("contacts", ("M", 2), "i", True, "touching disk pairs (i < j), indices"),
+    SnapshotField("normal_force", ("M",), "f", False, "N, compression positive"),
+    SnapshotField("shear_force", ("M",), "f", False,
+                  "N, force of j on i along t = (-n_y, n_x), n from i to j"),
+    SnapshotField("walls", (4,), "f", False, "x_left, x_right, y_bottom, y_top, m"),
+    SnapshotField("axial_strain", (), "f", False, "(H0 - H) / H0"),
+    SnapshotField("volumetric_strain", (), "f", False, "(A - A0) / A0, dilation positive"),
+    SnapshotField("q", (), "f", False, "sigma1 - sigma3, Pa"),
+    SnapshotField("wall_contacts", ("K", 2), "i", False, "(particle, wall 0-3) pairs"),
+    SnapshotField("wall_normal_force", ("K",), "f", False, "N"),
+    SnapshotField("wall_shear_force", ("K",), "f", False, "N"),
+    SnapshotField("velocity", ("N", 2), "f", False, "m/s"),
+    SnapshotField("omega", ("N",), "f", False, "rad/s, counter-clockwise"),
+    SnapshotField("step", (), "i", False, "steps since the start of the run"),
+    SnapshotField("time", (), "f", False, "s"),
+    SnapshotField("sigma1", (), "f", False, "top wall stress, Pa"),
+    SnapshotField("sigma3", (), "f", False, "mean side wall stress, Pa"),
+    SnapshotField("sigma1_bottom", (), "f", False, "bottom wall stress, Pa"),
+    SnapshotField("cell", (2,), "f", False, "periodic cell lengths Lx, Ly, m (absent: open)"),
+    SnapshotField("shear_shift", (), "f", False,
+                  "Lees-Edwards offset of the image above the periodic cell, m"),
+)
+_FIELDS = {f.name: f for f in SNAPSHOT_FIELDS}
+
+
+def snapshot_name(index):
+    """File name of snapshot number ``index``: ``NNNNN.npz``."""
+    return f"{int(index):05d}.npz"
+
+
+def snapshot_path(run_dir, index):
+    """``RUN/snapshots/NNNNN.npz``."""
+    return Path(run_dir) / SNAPSHOTS_DIR / snapshot_name(index)
+
+
+def image_path(run_dir, stem):
+    """``RUN/images/<stem>.png``: the rendered image of the snapshot ``<stem>.npz``."""
+    return Path(run_dir) / IMAGES_DIR / f"{stem}.png"
+
+
+def loops_path(run_dir, stem, source):
+    """``RUN/loops/<stem>_<source>.csv``: source ``GRAPH`` (exact loops) or ``IMAGE``."""
+    if source not in (GRAPH, IMAGE):
+        raise ValueError(f"loop table source must be {GRAPH!r} or {IMAGE!r}, got {source!r}")
+    return Path(run_dir) / LOOPS_DIR / f"{stem}_{source}.csv"
+
+
+def rows_path(run_dir, stem):
+    """``RUN/loops/<stem>_rows.json``: a snapshot's rows of ``indexes.csv``, written last."""
+    return Path(run_dir) / LOOPS_DIR / f"{stem}_rows.json"
+
+
+def _check_arrays(arrays, source):
+    """Refuse arrays that do not follow :data:`SNAPSHOT_FIELDS` (one sentence each)."""
+    missing = [f.name for f in SNAPSHOT_FIELDS if f.required and f.name not in arrays]
+    if missing:
+        raise InputError(f"not a snapshot: it lacks {', '.join(missing)}", source)
+    sizes = {}
+    for name, value in arrays.items():
+        field = _FIELDS.get(name)
+        if field is None:
+            continue  # extra arrays of other producers are kept and ignored
+        if field.kind == "i" and not np.issubdtype(value.dtype, np.integer):
+            raise InputError(f"snapshot array {name!r} must be integer, got {value.dtype}",
+                             source)
+        if field.kind == "f" and not (np.issubdtype(value.dtype, np.floating)
+                                      or np.issubdtype(value.dtype, np.integer)):
+            raise InputError(f"snapshot array {name!r} must be numeric, got {value.dtype}",
+                             source)
+        if value.ndim != len(field.shape):
+            raise InputError(f"snapshot array {name!r} must have {len(field.shape)} "
+                             f"dimension(s), got shape {value.shape}", source)
+        for want, got in zip(field.shape, value.shape):
+            if isinstance(want, int):
+                if got != want:
+                    raise InputError(f"snapshot array {name!r} must have shape "
+                                     f"{field.shape}, got {value.shape}", source)
+            elif sizes.setdefault(want, got) != got:
+                raise InputError(f"snapshot array {name!r} has {got} rows where the "
+                                 f"snapshot has {sizes[want]} ({want})", source)
+
+
+def write_snapshot(path, arrays):
+    """Write a snapshot file (the one writer), atomically.
+
+    Parameters
+    ----------
+    path : path
+        ``RUN/snapshots/NNNNN.npz`` (see :func:`snapshot_path`).
+    arrays : dict of str to array_like
+        Arrays of :data:`SNAPSHOT_FIELDS` (the required ones at least); written in that
+        order. A name outside the schema is a bug of the caller.
+    """
+    unknown = [k for k in arrays if k not in _FIELDS]
+    if unknown:
+        raise ValueError(f"not snapshot fields: {unknown}")
+    data = {f.name: np.asarray(arrays[f.name]) for f in SNAPSHOT_FIELDS if f.name in arrays}
+    _check_arrays(data, path)
+    _io.write_npz(path, data)
+
+
+def read_snapshot_arrays(path):
+    """Read a snapshot file (the one reader) and check it against :data:`SNAPSHOT_FIELDS`.
+
+    Parameters
+    ----------
+    path : path
+        A ``.npz`` with at least ``position``, ``radius`` and ``contacts``; the optional
+        arrays are checked for shape where present, arrays outside the schema are kept.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+
+    Raises
+    ------
+    InputError
+        The file is missing, not a readable npz (truncated, corrupt), or does not follow
+        the schema.
+    """
+    arrays = _io.read_npz(path, "snapshot")
+    _check_arrays(arrays, path)
+    return arrays
+
+
+# -- ownership ----------------------------------------------------------------------------
+_HELD = {}  # resolved run folder -> [file object, depth]: re-entrant within one process
+
+
+class RunLock:
+    """An exclusive lock on a run directory for the life of a writing command.
+
+    ``with RunLock(run_dir, "simulate"):`` creates the folder if needed and takes an
+    ``fcntl`` lock on ``RUN/.mesoloop.lock``; a second process asking for it gets one
+    :class:`InputError` naming the process that holds it. The lock is re-entrant within a
+    process (``mesoloop run`` holds it while its stages take it again) and is released by
+    the system when the process dies, so a killed run never leaves a stale lock.
+    """
+
+    def __init__(self, run_dir, command):
+        self.run_dir = Path(run_dir)
+        self.command = command
+        self.created = False
+
+    def __enter__(self):
+        import fcntl
+        import os
+
+        key = self.run_dir.resolve()
+        held = _HELD.get(key)
+        if held is not None:
+            held[1] += 1
+            return self
+        if self.run_dir.exists() and not self.run_dir.is_dir():
+            raise InputError("is a file, not a run directory", self.run_dir)
+        self.created = not self.run_dir.exists()
+        _io._mkdir(self.run_dir)
+        self.lock_created = not (self.run_dir / LOCK).exists()
+        fh = open(self.run_dir / LOCK, "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            who = fh.read().strip() or "another process"
+            fh.close()
+            raise InputError(f"is in use by another mesoloop command ({who}); wait for it to "
+                             "end or choose another folder", self.run_dir) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"mesoloop {self.command}, pid {os.getpid()}\n")
+        fh.flush()
+        _HELD[key] = [fh, 1]
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        key = self.run_dir.resolve()
+        held = _HELD[key]
+        held[1] -= 1
+        if held[1] == 0:
+            del _HELD[key]
+            if exc_type is not None and self.lock_created and not _is_run(self.run_dir):
+                # a refused command leaves a user's folder as it found it
+                (self.run_dir / LOCK).unlink(missing_ok=True)
+                if self.created and not any(self.run_dir.iterdir()):
+                    self.run_dir.rmdir()
+            held[0].close()  # closing the file releases the lock
+        return False
+
+
+def _is_run(folder):
+    return any((folder / name).exists() for name in (CONFIG, CHECKPOINT_DIR, INDEXES,
+                                                     SNAPSHOTS_DIR))
+
+
+def clean_parts(run_dir):
+    """Remove the temporary ``.*.part`` files a killed process left in a run directory.
+
+    Call it holding the :class:`RunLock`: then no other process is writing them.
+
+    Returns
+    -------
+    int
+        How many were removed.
+    """
+    run = Path(run_dir)
+    if not run.is_dir():
+        return 0
+    count = 0
+    for part in run.rglob(f".*{_io.PART_SUFFIX}"):
+        if part.is_file():
+            part.unlink()
+            count += 1
+    return count
+
+
+def check_new_run(run_dir):
+    """Refuse to start a run in a folder that holds a run or anybody's files.
+
+    A new run needs a folder that does not exist or is empty (but for the lock file).
+    """
+    run = Path(run_dir)
+    if not run.exists():
+        return
+    if not run.is_dir():
+        raise InputError("is a file, not a folder for a run", run)
+    if (run / CONFIG).exists() or (run / CHECKPOINT_DIR).exists():
+        raise InputError("already holds a run; choose another directory or resume it "
+                         "(--resume)", run)
+    others = sorted(p.name for p in run.iterdir() if p.name != LOCK)
+    if others:
+        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+        raise InputError(f"is not empty ({shown}) and holds no mesoloop run; a new run "
+                         "needs a new or empty folder, so that nothing of yours is "
+                         "overwritten", run)
