@@ -21,6 +21,7 @@ Examples
 import dataclasses
 import math
 import tomllib
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from ._io import write_bytes
 from .errors import InputError
 
 __all__ = [
+    "Spec",
     "SampleConfig",
     "ContactConfig",
     "DampingConfig",
@@ -37,224 +39,260 @@ __all__ = [
     "RecordsConfig",
     "DEMConfig",
     "PRESETS",
+    "SECTIONS",
     "preset",
     "replace_values",
     "validate",
+    "check_value",
+    "spec_of",
+    "parse_set",
+    "resolve_config",
     "load_config",
     "save_config",
     "to_toml",
     "to_dict",
+    "parameter_table",
 ]
 
 
 @dataclass(frozen=True)
-class SampleConfig:
-    """The disk sample and its initial box.
+class Spec:
+    """What one parameter may be: its meaning, unit, range and choices, stated once.
 
     Attributes
     ----------
-    n_particles : int
-        Number of disks (the paper: 10,000).
-    d_min, d_max : float
-        Diameter range in m; diameters are uniform in [d_min, d_max] (0.8 and 1.2 mm).
-    density : float
-        Particle density in kg/m^3. The paper gives none; 2650 (quartz) is our default.
-    aspect_ratio : float
-        Height over width of the sample (2:1 by default).
-    initial_packing_fraction : float
-        Area fraction of the loose random placement that the isotropic stage starts from.
-    thickness : float
-        Out-of-plane thickness t in m used for masses, contact areas and stresses.
-    seed : int
-        Seed of the random placement (numpy ``default_rng``).
+    doc : str
+        What the parameter is (one or more sentences, for the docs and the messages).
+    unit : str
+        SI unit ("" when dimensionless).
+    ge, gt, le, lt : float, optional
+        Bounds: at least, above, at most, below.
+    choices : tuple of str, optional
+        The values a text parameter may take.
+    off : int or float, optional
+        A value outside the bounds that is allowed all the same (it switches a feature
+        off, e.g. ``servo.integral_steps = 0``).
+    why : str, optional
+        Why the bounds are what they are, added to the message of a refused value.
     """
 
-    n_particles: int = 10_000
-    d_min: float = 0.8e-3
-    d_max: float = 1.2e-3
-    density: float = 2650.0
-    aspect_ratio: float = 2.0
-    initial_packing_fraction: float = 0.45
-    thickness: float = 1.0
-    seed: int = 0
+    doc: str
+    unit: str = ""
+    ge: float = None
+    gt: float = None
+    le: float = None
+    lt: float = None
+    choices: tuple = None
+    off: float = None
+    why: str = ""
+
+    def bounds_text(self):
+        """The allowed range in words, e.g. ``"in (0, 0.8]"`` or ``"at least 10"``."""
+        lo = self.ge if self.ge is not None else self.gt
+        hi = self.le if self.le is not None else self.lt
+        if lo is not None and hi is not None:
+            return (f"in {'[' if self.ge is not None else '('}{_num(lo)}, {_num(hi)}"
+                    f"{']' if self.le is not None else ')'}")
+        if self.gt == 0:
+            return "positive"
+        if self.ge is not None:
+            return "not below 0" if self.ge == 0 else f"at least {_num(self.ge)}"
+        if self.gt is not None:
+            return f"above {_num(self.gt)}"
+        if self.le is not None:
+            return f"at most {_num(self.le)}"
+        if self.lt is not None:
+            return f"below {_num(self.lt)}"
+        return ""
 
 
+def _num(x):
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else repr(float(x))
+
+
+def param(default, doc, unit="", **bounds):
+    """A dataclass field with its :class:`Spec` in the metadata."""
+    return field(default=default, metadata={"spec": Spec(doc, unit, **bounds)})
+
+
+def _document(cls):
+    """Write the class's Attributes section from the specs of its fields (numpydoc)."""
+    hints = typing.get_type_hints(cls)
+    lines = ["", "    Attributes", "    ----------"]
+    for f in dataclasses.fields(cls):
+        s = f.metadata["spec"]
+        kind = ("{" + ", ".join(repr(c) for c in s.choices) + "}") if s.choices \
+            else hints[f.name].__name__
+        lines.append(f"    {f.name} : {kind}")
+        extra = ", ".join(x for x in (s.unit and f"unit {s.unit}", s.bounds_text(),
+                                      s.off is not None and f"or {_num(s.off)} (off)")
+                          if x)
+        text = s.doc + (f" ({extra})" if extra else "")
+        lines += [f"        {line}" for line in _wrap(text, 80)]
+    cls.__doc__ = (cls.__doc__ or "").rstrip() + "\n" + "\n".join(lines) + "\n"
+    return cls
+
+
+def _wrap(text, width):
+    import textwrap
+
+    return textwrap.wrap(text, width) or [""]
+
+
+@_document
+@dataclass(frozen=True)
+class SampleConfig:
+    """The disk sample and its initial box."""
+
+    n_particles: int = param(10_000, "Number of disks (the paper: 10,000).", ge=10)
+    d_min: float = param(0.8e-3, "Smallest diameter; diameters are uniform in [d_min, d_max] "
+                         "(0.8 and 1.2 mm).", "m", gt=0)
+    d_max: float = param(1.2e-3, "Largest diameter, at least d_min.", "m", gt=0)
+    density: float = param(2650.0, "Particle density. The paper gives none; 2650 (quartz) is "
+                           "our default.", "kg/m^3", gt=0)
+    aspect_ratio: float = param(2.0, "Height over width of the sample (2:1 by default).",
+                                gt=0)
+    initial_packing_fraction: float = param(
+        0.45, "Area fraction of the loose random placement that the isotropic stage starts "
+        "from.", ge=0.05, le=0.5, why="a random placement without overlap")
+    thickness: float = param(1.0, "Out-of-plane thickness t used for masses, contact areas "
+                             "and stresses.", "m", gt=0)
+    seed: int = param(0, "Seed of the random placement (numpy default_rng).", ge=0)
+
+
+@_document
 @dataclass(frozen=True)
 class ContactConfig:
     """PFC's linear contact model.
 
-    Attributes
-    ----------
-    stiffness_mode : {"deformability", "constant"}
-        ``"deformability"``: kn = A E*/L with A = 2 r t, r = min(R1, R2), L = R1 + R2
-        between disks and r = R, L = R against a wall. ``"constant"``: kn = ``kn`` for
-        every contact (older PFC, LAMMPS ``hooke``).
-    effective_modulus : float
-        E* (the paper's Ec) in Pa, 1e8.
-    kn : float
-        Normal stiffness in N/m of the ``"constant"`` mode (unused otherwise).
-    stiffness_ratio : float
-        kappa = kn / ks (the paper: 4/3).
-    friction : float
-        Disk-disk Coulomb friction of the biaxial stage (0.5).
-    wall_friction : float
-        Disk-wall friction (0).
-    prep_friction : float
-        Disk-disk friction during the isotropic stage (0: gives the dense packing the
-        paper's loops need; see the design notes).
+    In the ``"deformability"`` mode kn = A E*/L with A = 2 r t, r = min(R1, R2),
+    L = R1 + R2 between disks and r = R, L = R against a wall; in the ``"constant"`` mode kn
+    = ``kn`` for every contact (older PFC, LAMMPS ``hooke``). ks = kn / kappa.
     """
 
-    stiffness_mode: str = "deformability"
-    effective_modulus: float = 1.0e8
-    kn: float = 1.0e8
-    stiffness_ratio: float = 4.0 / 3.0
-    friction: float = 0.5
-    wall_friction: float = 0.0
-    prep_friction: float = 0.0
+    stiffness_mode: str = param("deformability", "How kn is set: from E* and the radii, or "
+                                "one constant.", choices=("deformability", "constant"))
+    effective_modulus: float = param(1.0e8, "E* (the paper's Ec).", "Pa", gt=0)
+    kn: float = param(1.0e8, "Normal stiffness of the constant mode (unused otherwise).",
+                      "N/m", gt=0)
+    stiffness_ratio: float = param(4.0 / 3.0, "kappa = kn / ks (the paper: 4/3).", gt=0)
+    friction: float = param(0.5, "Disk-disk Coulomb friction of the biaxial stage (0.5).",
+                            ge=0)
+    wall_friction: float = param(0.0, "Disk-wall friction (0).", ge=0)
+    prep_friction: float = param(0.0, "Disk-disk friction during the isotropic stage (0: "
+                                 "gives the dense packing the paper's loops need; see the "
+                                 "design notes).", ge=0)
 
 
+@_document
 @dataclass(frozen=True)
 class DampingConfig:
-    """PFC local non-viscous damping F_d = -alpha |F| sign(v) on every degree of freedom.
+    """PFC local non-viscous damping F_d = -alpha |F| sign(v) on every degree of freedom."""
 
-    Attributes
-    ----------
-    alpha : float
-        Damping coefficient in [0, 1) (the paper's beta = 0.7).
-    """
-
-    alpha: float = 0.7
+    alpha: float = param(0.7, "Damping coefficient (the paper's beta = 0.7).", ge=0, lt=1)
 
 
+@_document
 @dataclass(frozen=True)
 class IntegrationConfig:
     """Time integration and neighbour search.
 
-    Attributes
-    ----------
-    safety_factor : float
-        dt = safety_factor * sqrt(m_min / k_max), m_min the lightest disk, k_max the
-        largest normal stiffness any contact can have (a wall contact in the
-        deformability mode). Must be in (0, 0.8]: see :func:`validate` and the integration
-        notes of :mod:`mesoloop.dem.engine`.
-    skin : float
-        Verlet skin in units of d_min: pairs closer than R1 + R2 + skin * d_min are listed;
-        the list is rebuilt when a disk has moved more than half the skin.
-    gravity : float
-        Acceleration along -y in m/s^2 (0 in the paper's test).
-    threads : {"auto", "yes", "no"}
-        Run the kernels on numba's threads (``"yes"``), serially (``"no"``), or on threads
-        from 2000 disks on (``"auto"``). The numbers are bitwise the same; threads pay off
-        only on a machine whose cores are free (on a loaded one each step's barriers make
-        them slower than one core).
+    dt = safety_factor * sqrt(m_min / k_max), m_min the lightest disk, k_max the largest
+    normal stiffness any contact can have (a wall contact in the deformability mode); see
+    the integration notes of :mod:`mesoloop.dem.engine`. Threads give bitwise the same
+    numbers; they pay off only on a machine whose cores are free (on a loaded one each
+    step's barriers make them slower than one core).
     """
 
-    safety_factor: float = 0.5
-    skin: float = 0.2
-    gravity: float = 0.0
-    threads: str = "auto"
+    safety_factor: float = param(0.5, "Time step in units of sqrt(m_min / k_max).", gt=0,
+                                 le=0.8, why="a larger time step makes a dense packing "
+                                 "unstable")
+    skin: float = param(0.2, "Verlet skin in units of d_min: pairs closer than R1 + R2 + "
+                        "skin * d_min are listed; the list is rebuilt when a disk has moved "
+                        "more than half the skin.", gt=0, le=2)
+    gravity: float = param(0.0, "Acceleration along -y (0 in the paper's test).", "m/s^2")
+    threads: str = param("auto", "Run the kernels on numba's threads ('yes'), serially "
+                         "('no'), or on threads from 2000 disks on ('auto').",
+                         choices=("auto", "yes", "no"))
 
 
+@_document
 @dataclass(frozen=True)
 class ServoConfig:
     """PFC's servo law for the walls: v = G (sigma_measured - sigma_target).
 
     G = gain * A / (sum of the normal stiffness of the wall's contacts * dt), A the wall's
-    length times t, and |v| <= max_velocity.
-
-    Attributes
-    ----------
-    gain : float
-        The relaxation factor alpha_g in (0, 1].
-    max_velocity : float
-        Velocity cap in m/s (also the speed of a wall with no contact).
-    integral_steps : float
-        Integral time, in steps, of a PI term added to the side walls' law in the biaxial
-        stage (0: PFC's proportional law alone). The proportional law leaves a standing
-        stress error proportional to the speed the wall must keep (v / G): at the paper's
-        loading rate sigma3 stays 20-30 % above sigma0 on the 10,000-disk sample; the
-        integral term removes it. Measured on that sample (biaxial stage, 200 records to
-        20 %, largest |sigma3 / sigma0 - 1|): 1.2 % with 50 steps, 1.6 % with 100, 3.2 %
-        with 300 (at 0.1 %: the integral part, which starts from zero, is too slow for the
-        start of loading). The isotropic stage uses the proportional law alone.
+    length times t, and |v| <= max_velocity. The proportional law leaves a standing stress
+    error proportional to the speed the wall must keep (v / G): at the paper's loading rate
+    sigma3 stays 20-30 % above sigma0 on the 10,000-disk sample; the integral term removes
+    it. Measured on that sample (biaxial stage, 200 records to 20 %, largest
+    |sigma3 / sigma0 - 1|): 1.2 % with 50 steps, 1.6 % with 100, 3.2 % with 300 (at 0.1 %:
+    the integral part, which starts from zero, is too slow for the start of loading). The
+    isotropic stage uses the proportional law alone.
     """
 
-    gain: float = 0.5
-    max_velocity: float = 0.5
-    integral_steps: float = 50.0
+    gain: float = param(0.5, "The relaxation factor alpha_g.", gt=0, le=1)
+    max_velocity: float = param(0.5, "Velocity cap (also the speed of a wall with no "
+                                "contact).", "m/s", gt=0)
+    integral_steps: float = param(50.0, "Integral time, in steps, of a PI term added to the "
+                                  "side walls' law in the biaxial stage (0: PFC's "
+                                  "proportional law alone).", ge=10, off=0)
 
 
+@_document
 @dataclass(frozen=True)
 class ProtocolConfig:
     """The isotropic and biaxial stages.
 
-    Attributes
-    ----------
-    confining_stress : float
-        sigma0 in Pa (20 kPa).
-    growth_packing_fraction : float
-        The isotropic stage starts by shrinking the random placement (positions and radii)
-        to this area fraction and growing the radii back to their sizes in ``growth_steps``
-        steps between fixed walls (PFC's radius expansion); the servo walls then take the
-        stress to sigma0. Equal to ``sample.initial_packing_fraction``: no growth, the walls
-        do all the compression (slow: local damping makes a loose sample resist as a
-        plough).
-    growth_steps : int
-        Steps of the radius growth.
-    equilibrium_ratio : float
-        The isotropic stage ends when mean unbalanced force / mean contact force is below
-        this (1e-5) ...
-    stress_tolerance : float
-        ... and every wall stress is within this relative tolerance of sigma0 (0.005).
-    check_interval : int
-        Steps between two equilibrium checks in the isotropic stage.
-    max_isotropic_steps : int
-        The isotropic stage gives up (error) after this many steps.
-    loading_velocity : float
-        Speed of the top wall, downwards, in m/s (0.05).
-    bottom_velocity : float
-        Speed of the bottom wall, upwards, in m/s (0: fixed, the paper's setting).
-    max_axial_strain : float
-        The biaxial stage stops at this axial strain (0.2).
+    The isotropic stage starts by shrinking the random placement (positions and radii) to
+    ``growth_packing_fraction`` and growing the radii back to their sizes in
+    ``growth_steps`` steps between fixed walls (PFC's radius expansion); the servo walls
+    then take the stress to sigma0. With ``growth_packing_fraction`` equal to
+    ``sample.initial_packing_fraction`` there is no growth and the walls do all the
+    compression (slow: local damping makes a loose sample resist as a plough). The stage
+    ends when mean unbalanced force / mean contact force is below ``equilibrium_ratio``
+    and every wall stress is within ``stress_tolerance`` of sigma0.
     """
 
-    confining_stress: float = 20.0e3
-    growth_packing_fraction: float = 0.74
-    growth_steps: int = 20_000
-    equilibrium_ratio: float = 1.0e-5
-    stress_tolerance: float = 0.005
-    check_interval: int = 200
-    max_isotropic_steps: int = 5_000_000
-    loading_velocity: float = 0.05
-    bottom_velocity: float = 0.0
-    max_axial_strain: float = 0.2
+    confining_stress: float = param(20.0e3, "sigma0 (20 kPa).", "Pa", gt=0)
+    growth_packing_fraction: float = param(0.74, "Area fraction the radius growth starts "
+                                           "from, in [sample.initial_packing_fraction, "
+                                           "0.9].", le=0.9)
+    growth_steps: int = param(20_000, "Steps of the radius growth.", ge=0)
+    equilibrium_ratio: float = param(1.0e-5, "Mean unbalanced force over mean contact force "
+                                     "that ends the isotropic stage (1e-5).", gt=0)
+    stress_tolerance: float = param(0.005, "Relative tolerance of every wall stress on "
+                                    "sigma0 at the end of the isotropic stage.", gt=0, lt=1)
+    check_interval: int = param(200, "Steps between two equilibrium checks in the isotropic "
+                                "stage.", ge=1)
+    max_isotropic_steps: int = param(5_000_000, "The isotropic stage gives up (error) after "
+                                     "this many steps.", ge=1)
+    loading_velocity: float = param(0.05, "Speed of the top wall, downwards (0.05).", "m/s",
+                                    ge=0)
+    bottom_velocity: float = param(0.0, "Speed of the bottom wall, upwards (0: fixed, the "
+                                   "paper's setting).", "m/s", ge=0)
+    max_axial_strain: float = param(0.2, "The biaxial stage stops at this axial strain "
+                                    "(0.2).", gt=0, lt=1)
 
 
+@_document
 @dataclass(frozen=True)
 class RecordsConfig:
     """What is written to the run directory, and when.
 
-    Attributes
-    ----------
-    history_every : float
-        Axial-strain interval of the rows of ``history.csv`` (0.001); a row is also written
-        at the end of the isotropic stage.
-    snapshot_every_fine : float
-        Snapshot interval up to ``snapshot_fine_until`` (0.001).
-    snapshot_fine_until : float
-        Axial strain where the coarse interval takes over (0.02).
-    snapshot_every_coarse : float
-        Snapshot interval after that (0.01).
-    checkpoint_every_s : float
-        Wall-clock seconds between two checkpoints (one is also written on SIGINT/SIGTERM
-        and at the end of each stage).
+    A history row is also written at the end of the isotropic stage; a checkpoint is also
+    written on SIGINT/SIGTERM and at the end of each stage.
     """
 
-    history_every: float = 0.001
-    snapshot_every_fine: float = 0.001
-    snapshot_fine_until: float = 0.02
-    snapshot_every_coarse: float = 0.01
-    checkpoint_every_s: float = 60.0
+    history_every: float = param(0.001, "Axial-strain interval of the rows of history.csv "
+                                 "(0.001).", gt=0)
+    snapshot_every_fine: float = param(0.001, "Snapshot interval up to snapshot_fine_until "
+                                       "(0.001).", gt=0)
+    snapshot_fine_until: float = param(0.02, "Axial strain where the coarse interval takes "
+                                       "over (0.02).", ge=0)
+    snapshot_every_coarse: float = param(0.01, "Snapshot interval after that (0.01).", gt=0)
+    checkpoint_every_s: float = param(60.0, "Wall-clock seconds between two checkpoints.",
+                                      "s", gt=0)
 
 
 @dataclass(frozen=True)
@@ -270,15 +308,8 @@ class DEMConfig:
     records: RecordsConfig = field(default_factory=RecordsConfig)
 
 
-_SECTION_TYPES = {
-    "sample": SampleConfig,
-    "contact": ContactConfig,
-    "damping": DampingConfig,
-    "integration": IntegrationConfig,
-    "servo": ServoConfig,
-    "protocol": ProtocolConfig,
-    "records": RecordsConfig,
-}
+#: The sections of a :class:`DEMConfig` by name, in the order of the TOML file.
+SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(DEMConfig)}
 
 #: Presets by name: ``paper`` is Section 3.1 (10,000 disks to 20 % axial strain);
 #: ``demo`` is a 500-disk sample to 5 % that runs in seconds.
@@ -291,10 +322,95 @@ PRESETS = {
     },
 }
 
+#: Records of at most this many snapshots or history rows are accepted: a run that asks
+#: for more (a snapshot every 1e-9 of strain) is a mistake, not a study.
+MAX_RECORDS = 100_000
+
 
 def to_dict(config):
     """The configuration as nested plain dicts ``{section: {key: value}}``."""
-    return {name: dataclasses.asdict(getattr(config, name)) for name in _SECTION_TYPES}
+    return {name: dataclasses.asdict(getattr(config, name)) for name in SECTIONS}
+
+
+def spec_of(name):
+    """The :class:`Spec` and type of the parameter ``"section.key"``.
+
+    Returns
+    -------
+    spec : Spec
+    kind : type
+        ``int``, ``float`` or ``str`` (from the field's annotation).
+    """
+    section, _, key = name.partition(".")
+    cls = SECTIONS.get(section)
+    if cls is None:
+        raise InputError(f"unknown section [{section}] (known: {', '.join(SECTIONS)})",
+                         name)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    if key not in fields:
+        raise InputError(f"unknown key '{key}' in [{section}] (known: {', '.join(fields)})",
+                         name)
+    return fields[key].metadata["spec"], typing.get_type_hints(cls)[key]
+
+
+def _coerce(value, kind, name, source):
+    """``value`` as the annotated type ``kind``: TOML integers stay integers."""
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise InputError(f"{name} must be an integer, got {value!r}", source)
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{name} must be a number, got {value!r}", source)
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise InputError(f"{name} must be a string, got {value!r}", source)
+        return value
+    raise TypeError(kind)  # a field type this module does not know: a bug here
+
+
+def check_value(name, value, source="config"):
+    """Refuse a value outside the spec of parameter ``"section.key"`` (type, range, choice).
+
+    The engines call it for the parameters they take, so that a value is judged by one
+    rule wherever it enters.
+
+    Returns
+    -------
+    The value, coerced to the parameter's type.
+
+    Raises
+    ------
+    InputError
+        One sentence naming the parameter, the rule and the value.
+    """
+    spec, kind = spec_of(name)
+    value = _coerce(value, kind, name, source)
+    if spec.choices is not None:
+        if value not in spec.choices:
+            raise InputError(f"{name} must be " + " or ".join(repr(c) for c in spec.choices)
+                             + f", got {value!r}", source)
+        return value
+    if kind is str:
+        return value
+    if isinstance(value, float) and not math.isfinite(value):
+        raise InputError(f"{name} must be finite, got {value}", source)
+    if spec.off is not None and value == spec.off:
+        return value
+    ok = ((spec.ge is None or value >= spec.ge) and (spec.gt is None or value > spec.gt)
+          and (spec.le is None or value <= spec.le) and (spec.lt is None or value < spec.lt))
+    if not ok:
+        rule = spec.bounds_text()
+        rule = f"not be {rule[4:]}" if rule.startswith("not ") else f"be {rule}"
+        if spec.off is not None:
+            rule = f"be {_num(spec.off)} (off) or {rule[3:]}"
+        why = f": {spec.why}" if spec.why else ""
+        unit = f" ({spec.unit})" if spec.unit else ""
+        raise InputError(f"{name}{unit} must {rule}{why}, got {value}", source)
+    return value
 
 
 def replace_values(config, values, source="config"):
@@ -320,230 +436,144 @@ def replace_values(config, values, source="config"):
     for name, table in values.items():
         if name == "preset":
             continue
-        if name not in _SECTION_TYPES:
+        if name not in SECTIONS:
             raise InputError(
-                f"unknown section [{name}] (known: {', '.join(_SECTION_TYPES)})", source
+                f"unknown section [{name}] (known: {', '.join(SECTIONS)})", source
             )
         if not isinstance(table, dict):
             raise InputError(f"[{name}] must be a table", source)
         current = getattr(config, name)
-        known = {f.name: f for f in dataclasses.fields(current)}
+        known = [f.name for f in dataclasses.fields(current)]
         changes = {}
         for key, value in table.items():
             if key not in known:
-                raise InputError(
-                    f"unknown key '{key}' in [{name}] (known: {', '.join(known)})", source
-                )
-            changes[key] = _coerce(value, type(getattr(current, key)), f"{name}.{key}", source)
+                raise InputError(f"unknown key '{key}' in [{name}] (known: "
+                                 f"{', '.join(known)})", source)
+            _, kind = spec_of(f"{name}.{key}")
+            changes[key] = _coerce(value, kind, f"{name}.{key}", source)
         sections[name] = dataclasses.replace(current, **changes)
     out = dataclasses.replace(config, **sections)
     validate(out, source)
     return out
 
 
-def _coerce(value, kind, name, source):
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise InputError(f"{name} must be true or false, got {value!r}", source)
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise InputError(f"{name} must be an integer, got {value!r}", source)
-        return value
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"{name} must be a number, got {value!r}", source)
-        return float(value)
-    if kind is str:
-        if not isinstance(value, str):
-            raise InputError(f"{name} must be a string, got {value!r}", source)
-        return value
-    raise TypeError(kind)  # a field type this module does not know: a bug here
-
-
 def preset(name):
     """The named preset (``"paper"`` or ``"demo"``) as a validated :class:`DEMConfig`."""
     if name not in PRESETS:
-        raise InputError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})", "--preset")
+        raise InputError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})", "preset")
     return replace_values(DEMConfig(), PRESETS[name], source=f"preset {name}")
-
-
-def _check(ok, message, source):
-    if not ok:
-        raise InputError(message, source)
-
-
-def _finite(x):
-    return isinstance(x, (int, float)) and math.isfinite(x)
 
 
 def validate(config, source="config"):
     """Refuse parameters that cannot make a meaningful run, with one clear sentence.
 
-    Checks every field for sign and range, e.g. a negative or zero diameter, a friction
-    below 0, fewer than 10 particles, an axial strain of 1 or more, and a time-step
-    safety factor above 0.8 (above that the step nears the stability limit of a dense
-    packing, see the integration notes in :mod:`mesoloop.dem`).
+    Every field is checked against its spec (:func:`check_value`: type, finiteness, range,
+    choices); then the rules between fields, written out below: d_max >= d_min, the growth
+    starts no looser than the placement, something loads the sample, and the records ask
+    for at most :data:`MAX_RECORDS` rows and snapshots.
 
     Raises
     ------
     InputError
         Naming ``source`` and the field.
     """
-    for section in _SECTION_TYPES:
+    for section in SECTIONS:
         for key, value in dataclasses.asdict(getattr(config, section)).items():
-            if isinstance(value, float):
-                _check(_finite(value), f"{section}.{key} must be finite, got {value}", source)
-    s, c, d, i, v, p, r = (
-        config.sample,
-        config.contact,
-        config.damping,
-        config.integration,
-        config.servo,
-        config.protocol,
-        config.records,
-    )
-    _check(
-        s.n_particles >= 10,
-        f"sample.n_particles must be at least 10, got {s.n_particles}",
-        source,
-    )
-    _check(s.d_min > 0, f"sample.d_min (a diameter, m) must be positive, got {s.d_min}", source)
-    _check(
-        s.d_max >= s.d_min,
-        f"sample.d_max ({s.d_max}) must be at least sample.d_min ({s.d_min})",
-        source,
-    )
-    _check(s.density > 0, f"sample.density must be positive, got {s.density}", source)
-    _check(
-        s.aspect_ratio > 0,
-        f"sample.aspect_ratio must be positive, got {s.aspect_ratio}",
-        source,
-    )
-    _check(
-        0.05 <= s.initial_packing_fraction <= 0.5,
-        "sample.initial_packing_fraction must be in [0.05, 0.5] (a random placement without "
-        f"overlap), got {s.initial_packing_fraction}",
-        source,
-    )
-    _check(s.thickness > 0, f"sample.thickness must be positive, got {s.thickness}", source)
-    _check(s.seed >= 0, f"sample.seed must be non-negative, got {s.seed}", source)
-    _check(
-        c.stiffness_mode in ("deformability", "constant"),
-        f"contact.stiffness_mode must be 'deformability' or 'constant', got {c.stiffness_mode!r}",
-        source,
-    )
-    _check(
-        c.effective_modulus > 0,
-        f"contact.effective_modulus must be positive, got {c.effective_modulus}",
-        source,
-    )
-    _check(c.kn > 0, f"contact.kn must be positive, got {c.kn}", source)
-    _check(
-        c.stiffness_ratio > 0,
-        f"contact.stiffness_ratio must be positive, got {c.stiffness_ratio}",
-        source,
-    )
-    for key in ("friction", "wall_friction", "prep_friction"):
-        value = getattr(c, key)
-        _check(value >= 0, f"contact.{key} must not be below 0, got {value}", source)
-    _check(0 <= d.alpha < 1, f"damping.alpha must be in [0, 1), got {d.alpha}", source)
-    _check(
-        0 < i.safety_factor <= 0.8,
-        "integration.safety_factor must be in (0, 0.8]: a larger time step makes a dense "
-        f"packing unstable, got {i.safety_factor}",
-        source,
-    )
-    _check(
-        i.threads in ("auto", "yes", "no"),
-        f"integration.threads must be 'auto', 'yes' or 'no', got {i.threads!r}",
-        source,
-    )
-    _check(
-        0 < i.skin <= 2,
-        f"integration.skin must be in (0, 2] (units of d_min), got {i.skin}",
-        source,
-    )
-    _check(0 < v.gain <= 1, f"servo.gain must be in (0, 1], got {v.gain}", source)
-    _check(v.max_velocity > 0, f"servo.max_velocity must be positive, got {v.max_velocity}", source)
-    _check(
-        v.integral_steps == 0 or v.integral_steps >= 10,
-        f"servo.integral_steps must be 0 (off) or at least 10, got {v.integral_steps}",
-        source,
-    )
-    _check(
-        p.confining_stress > 0,
-        f"protocol.confining_stress must be positive, got {p.confining_stress}",
-        source,
-    )
-    _check(
-        s.initial_packing_fraction <= p.growth_packing_fraction <= 0.9,
-        "protocol.growth_packing_fraction must be in [sample.initial_packing_fraction, 0.9], "
-        f"got {p.growth_packing_fraction}",
-        source,
-    )
-    _check(
-        p.growth_steps >= 0,
-        f"protocol.growth_steps must not be negative, got {p.growth_steps}",
-        source,
-    )
-    _check(
-        p.equilibrium_ratio > 0,
-        f"protocol.equilibrium_ratio must be positive, got {p.equilibrium_ratio}",
-        source,
-    )
-    _check(
-        0 < p.stress_tolerance < 1,
-        f"protocol.stress_tolerance must be in (0, 1), got {p.stress_tolerance}",
-        source,
-    )
-    _check(
-        p.check_interval >= 1,
-        f"protocol.check_interval must be at least 1, got {p.check_interval}",
-        source,
-    )
-    _check(
-        p.max_isotropic_steps >= 1,
-        f"protocol.max_isotropic_steps must be at least 1, got {p.max_isotropic_steps}",
-        source,
-    )
-    _check(
-        p.loading_velocity >= 0,
-        f"protocol.loading_velocity must not be negative, got {p.loading_velocity}",
-        source,
-    )
-    _check(
-        p.bottom_velocity >= 0,
-        f"protocol.bottom_velocity must not be negative, got {p.bottom_velocity}",
-        source,
-    )
-    _check(
-        p.loading_velocity + p.bottom_velocity > 0,
-        "protocol.loading_velocity and protocol.bottom_velocity are both 0: the sample is "
-        "never loaded",
-        source,
-    )
-    _check(
-        0 < p.max_axial_strain < 1,
-        f"protocol.max_axial_strain must be in (0, 1), got {p.max_axial_strain}",
-        source,
-    )
-    for key in ("history_every", "snapshot_every_fine", "snapshot_every_coarse"):
-        value = getattr(r, key)
-        _check(value > 0, f"records.{key} must be positive, got {value}", source)
-    _check(
-        r.snapshot_fine_until >= 0,
-        f"records.snapshot_fine_until must not be negative, got {r.snapshot_fine_until}",
-        source,
-    )
-    _check(
-        r.checkpoint_every_s > 0,
-        f"records.checkpoint_every_s must be positive, got {r.checkpoint_every_s}",
-        source,
-    )
+            check_value(f"{section}.{key}", value, source)
+    s, p, r = config.sample, config.protocol, config.records
+    if s.d_max < s.d_min:
+        raise InputError(f"sample.d_max ({s.d_max}) must be at least sample.d_min "
+                         f"({s.d_min})", source)
+    if p.growth_packing_fraction < s.initial_packing_fraction:
+        raise InputError("protocol.growth_packing_fraction must be in "
+                         "[sample.initial_packing_fraction, 0.9], got "
+                         f"{p.growth_packing_fraction}", source)
+    if p.loading_velocity + p.bottom_velocity <= 0:
+        raise InputError("protocol.loading_velocity and protocol.bottom_velocity are both 0: "
+                         "the sample is never loaded", source)
+    emax = p.max_axial_strain
+    fine = min(r.snapshot_fine_until, emax)
+    counts = {"records.history_every": emax / r.history_every,
+              "records.snapshot_every_fine": fine / r.snapshot_every_fine,
+              "records.snapshot_every_coarse": (emax - fine) / r.snapshot_every_coarse}
+    for name, count in counts.items():
+        if count > MAX_RECORDS:
+            raise InputError(f"{name} = {getattr(r, name.split('.')[1])} asks for about "
+                             f"{count:.3g} records up to {emax} axial strain; at most "
+                             f"{MAX_RECORDS} are accepted", source)
     return config
+
+
+def parse_set(items, source="--set"):
+    """Overrides ``section.key=value`` (``--set``) as a nested dict for :func:`replace_values`.
+
+    Each value is read as a TOML value (``200``, ``0.5``, ``1e-3``, ``true``, ``"text"``),
+    and as plain text when it is not one (``contact.stiffness_mode=constant``); the
+    parameter's type then applies as for a TOML file.
+    """
+    out = {}
+    for item in items:
+        name, eq, text = str(item).partition("=")
+        name = name.strip()
+        if not eq or "." not in name:
+            raise InputError(f"expected section.key=value, got {item!r}", source)
+        spec_of(name)  # unknown sections and keys are named here
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        section, _, key = name.partition(".")
+        out.setdefault(section, {})[key] = value
+    return out
+
+
+def resolve_config(preset_name=None, config_file=None, overrides=None, sets=()):
+    """The parameters of a run from a preset, a TOML file and overrides, merged in that order.
+
+    Parameters
+    ----------
+    preset_name : str, optional
+        ``"paper"`` or ``"demo"``; default the file's ``preset``, else ``"paper"``.
+    config_file : path, optional
+        A TOML file with any subset of the sections (``RUN/config.toml`` is one).
+    overrides : dict, optional
+        ``{section: {key: value}}`` applied next.
+    sets : sequence of str
+        ``section.key=value`` items (:func:`parse_set`) applied last.
+
+    Returns
+    -------
+    DEMConfig
+    """
+    base = preset(preset_name) if preset_name else None
+    config = load_config(config_file, base=base) if config_file else (base or preset("paper"))
+    if overrides:
+        config = replace_values(config, overrides, source="overrides")
+    if sets:
+        config = replace_values(config, parse_set(sets), source="--set")
+    return config
+
+
+def parameter_table():
+    """Every parameter as a Markdown table (section.key, type, unit, allowed, default, meaning).
+
+    docs/dem.md holds this table; a test checks that it is current.
+    """
+    rows = ["| parameter | type | unit | allowed | default (paper) | meaning |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    paper = preset("paper")
+    for section, cls in SECTIONS.items():
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            s = f.metadata["spec"]
+            allowed = (" or ".join(f"`{c}`" for c in s.choices) if s.choices
+                       else s.bounds_text() or "any")
+            if s.off is not None:
+                allowed = f"{_num(s.off)} (off) or {allowed}"
+            value = getattr(getattr(paper, section), f.name)
+            rows.append(f"| `{section}.{f.name}` | {hints[f.name].__name__} | {s.unit} | "
+                        f"{allowed} | `{_toml_value(value)}` | {s.doc} |")
+    return "\n".join(rows) + "\n"
 
 
 def load_config(path, base=None):

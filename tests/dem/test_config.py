@@ -105,3 +105,84 @@ def test_configs_are_frozen():
     c = preset("paper")
     with pytest.raises(dataclasses.FrozenInstanceError):
         c.sample.n_particles = 5
+
+
+def test_parameter_table_in_the_docs_is_current():
+    from pathlib import Path
+
+    from mesoloop.config import parameter_table
+
+    doc = Path(__file__).resolve().parents[2] / "docs" / "dem.md"
+    if not doc.is_file():
+        pytest.skip("docs/dem.md is not beside the tests")
+    text = doc.read_text()
+    inner = text.split("<!-- parameters: begin -->\n")[1].split("<!-- parameters: end -->")[0]
+    assert inner == parameter_table(), "run python tools/update_parameter_table.py"
+
+
+def test_every_field_has_a_spec_and_types_come_from_annotations():
+    import typing
+
+    from mesoloop.config import SECTIONS, spec_of
+
+    for section, cls in SECTIONS.items():
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            spec, kind = spec_of(f"{section}.{f.name}")
+            assert spec.doc and kind is hints[f.name]
+    # a float field whose default looks integral stays a float, an int field an int
+    c = replace_values(preset("paper"), {"servo": {"integral_steps": 20},
+                                         "protocol": {"growth_steps": 3.0}})
+    assert isinstance(c.servo.integral_steps, float) and c.servo.integral_steps == 20.0
+    assert isinstance(c.protocol.growth_steps, int) and c.protocol.growth_steps == 3
+
+
+def test_set_overrides(tmp_path):
+    from mesoloop.config import parse_set, resolve_config
+
+    c = resolve_config("demo", sets=["sample.n_particles=200", "contact.friction=0.3",
+                                     "contact.stiffness_mode=constant",
+                                     'integration.threads="no"'])
+    assert c.sample.n_particles == 200 and c.contact.friction == 0.3
+    assert c.contact.stiffness_mode == "constant" and c.integration.threads == "no"
+    assert parse_set(["records.history_every=1e-3"]) == {"records": {"history_every": 1e-3}}
+    for bad, words in (("contact.friction=-1", "contact.friction must not be below 0"),
+                       ("contact.frction=1", "unknown key 'frction'"),
+                       ("nothing", "expected section.key=value"),
+                       ("sample.n_particles=2.5", "must be an integer"),
+                       ("servo.integral_steps=5", "0 \\(off\\) or at least 10")):
+        with pytest.raises(InputError, match=words):
+            resolve_config("demo", sets=[bad])
+    # the file's values come first, --set last
+    path = tmp_path / "p.toml"
+    path.write_text('preset = "demo"\n[contact]\nfriction = 0.2\n')
+    c = resolve_config(config_file=path, overrides={"sample": {"seed": 4}},
+                       sets=["contact.friction=0.4"])
+    assert c.contact.friction == 0.4 and c.sample.seed == 4 and c.sample.n_particles == 500
+
+
+def test_set_on_the_command_line(tmp_path):
+    from click.testing import CliRunner
+
+    from mesoloop.cli import main
+
+    run = tmp_path / "run"
+    res = CliRunner().invoke(main, ["simulate", "--preset", "demo", "--set",
+                                    "sample.n_particles=200", "--set",
+                                    "protocol.max_axial_strain=0.002", "--no-progress", "-o",
+                                    str(run)])
+    assert res.exit_code == 0, res.output
+    text = (run / "config.toml").read_text()
+    assert "n_particles = 200\n" in text  # an integer stays an integer
+    assert tomllib.loads(text)["protocol"]["max_axial_strain"] == 0.002
+    res = CliRunner().invoke(main, ["simulate", "--set", "contact.friction=-1", "-o",
+                                    str(tmp_path / "bad")])
+    assert res.exit_code == 2
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "contact.friction" in lines[0]
+    assert not (tmp_path / "bad").exists()
+
+
+def test_absurd_records_are_refused():
+    with pytest.raises(InputError, match="at most 100000"):
+        replace_values(preset("paper"), {"records": {"snapshot_every_coarse": 1e-9}})
