@@ -6,7 +6,7 @@ command line turns it into one line on stderr and exit code 2; anything else esc
 bug in mesoloop and keeps its traceback.
 """
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "BlowUpError"]
 
 
 class InputError(ValueError):
@@ -26,3 +26,21 @@ class InputError(ValueError):
         self.reason = str(message)
         text = self.reason if self.source is None else f"{self.source}: {self.reason}"
         super().__init__(text)
+
+
+class BlowUpError(RuntimeError):
+    """A simulation went bad (a non-finite value, or a disk left the box).
+
+    Not a user mistake in the usual sense: the parameters passed their checks, but the run
+    they made is unstable. The command line prints it as one line with exit code 3; the
+    message names the step and the disk, and the run's last checkpoint is kept.
+
+    Attributes
+    ----------
+    step : int
+        The step at the end of which it was seen.
+    """
+
+    def __init__(self, message, step):
+        self.step = int(step)
+        super().__init__(message)

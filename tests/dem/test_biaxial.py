@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from mesoloop import rundir
 from mesoloop.cli import main
 from mesoloop.config import load_config, preset, replace_values, save_config
 from mesoloop.dem import BlowUpError, export_snapshot, record_strains, run_biaxial
@@ -56,7 +57,10 @@ def test_run_directory_follows_the_design(reference_run, tiny_config):
     run, res = reference_run
     assert load_config(run / "config.toml") == tiny_config
     hist = pd.read_csv(run / "history.csv")
-    assert list(hist.columns) == DESIGN_COLUMNS
+    # the design's columns first, in its order; the quantities the field reports beside
+    # them (fabric, mobilised friction, ...) follow
+    assert list(hist.columns)[:len(DESIGN_COLUMNS)] == DESIGN_COLUMNS
+    assert list(hist.columns) == list(rundir.HISTORY_COLUMNS)
     assert hist["stage"].tolist() == ["isotropic"] + ["biaxial"] * 6
     # a row at the end of the isotropic stage, then every 0.1 % (first step past each)
     assert hist["axial_strain"].iloc[0] == 0.0
@@ -233,3 +237,59 @@ def test_sigint_leaves_a_checkpoint_that_resumes_exactly(tmp_path):
     out = CliRunner().invoke(main, ["simulate", "--resume", str(run), "--no-progress"])
     assert out.exit_code == 0, out.output
     assert (run / "history.csv").read_bytes() == (reference / "history.csv").read_bytes()
+
+
+def test_isotropic_progress_bar_follows_the_equilibrium_criterion(tiny_config):
+    # the bar of the isotropic stage measures decades of the unbalanced ratio towards
+    # protocol.equilibrium_ratio (1e-5), never moving back; then the biaxial bar takes over
+    from types import SimpleNamespace
+
+    from mesoloop.dem.biaxial import _Progress
+
+    system = SimpleNamespace(walls=np.array([0.0, 1.0, 0.0, 2.0]), wall_force=np.ones(4),
+                             thickness=1.0, step_count=0)
+    driver = SimpleNamespace(system=system, stage=0, config=tiny_config,
+                             strains=lambda: (0.002, 0.0))
+    bar = _Progress(driver, True)
+    seen = []
+    for ratio in (1e-1, 1e-2, 3e-2, 1e-3, 1e-4, 1e-5):
+        bar.ratio = ratio
+        system.step_count += 100
+        bar.update()
+        seen.append(bar.bar.n)
+    assert seen == pytest.approx([0, 25, 25, 50, 75, 100])
+    assert bar.bar.desc == "isotropic"
+    driver.stage = 1
+    bar.update()
+    assert bar.bar.desc == "biaxial" and bar.bar.n == pytest.approx(0.2)
+    bar.close()
+
+
+def test_start_from_a_packing(reference_run, tiny_config, tmp_path):
+    # the packing at the end of the reference run's isotropic stage, loaded into a new run
+    ref, _ = reference_run
+    snap = ref / "snapshots" / "00000.npz"
+    run = tmp_path / "from"
+    other = replace_values(tiny_config, {"sample": {"n_particles": 999}})
+    res = run_biaxial(other, run, start_from=snap)
+    assert res.status == "finished"
+    # the packing's disks replace the sample's; the file says where it came from
+    assert load_config(run / "config.toml").sample.n_particles == 40
+    assert str(snap.resolve()) in (run / "config.toml").read_text()
+    hist = pd.read_csv(run / "history.csv")
+    ref_hist = pd.read_csv(ref / "history.csv")
+    # already in equilibrium: the isotropic stage only confirms it, within a few checks
+    assert hist["step"].iloc[0] <= 20 * tiny_config.protocol.check_interval
+    assert hist["sigma3"].iloc[0] == pytest.approx(20e3, rel=5e-3)
+    assert hist["stage"].tolist() == ref_hist["stage"].tolist()
+    with np.load(snap) as z, np.load(run / "snapshots" / "00000.npz") as y:
+        assert np.array_equal(z["radius"], y["radius"])
+        assert np.allclose(z["position"], y["position"], atol=1e-3 * z["radius"].min())
+    # the biaxial stage from the same packing follows the reference closely
+    assert hist["q"].iloc[1:].to_numpy() == pytest.approx(ref_hist["q"].iloc[1:].to_numpy(),
+                                                          rel=0.3, abs=2e3)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, position=np.zeros((3, 2)), radius=np.ones(3), contacts=np.zeros((0, 2), int))
+    with pytest.raises(InputError, match="has no walls"):
+        run_biaxial(tiny_config, tmp_path / "never", start_from=bad)
+    assert not (tmp_path / "never").exists()

@@ -301,3 +301,34 @@ def test_servo_wall_that_must_keep_moving_proportional_error_and_pi():
     s, me = run(200)
     assert abs(me.wall_stress[3] - sigma) < 1e-3 * v / g
     assert s.wall_velocity[3] == pytest.approx(v, rel=1e-6)
+
+
+def test_blow_up_past_a_fast_wall_names_the_disk():
+    # the kernel tests a disk against the walls at the start of the step; a wall that then
+    # moves far in one step (an extreme servo cap) must not hide the disk from the report
+    s = DEMSystem([[-0.01 + 2 * R, 0.0]], [R], [-0.01, 0.01, -0.01, 0.01], damping=0.0,
+                  velocity=[[-2e3, 0.0]])
+    s.set_walls(["velocity"] * 4, [-1e4, 0.0, 0.0, 0.0])
+    with pytest.raises(BlowUpError, match=r"disk 0 left the box at step 1") as info:
+        s.run(5)
+    assert info.value.step == 1
+
+
+def test_parameters_are_judged_as_the_configuration_judges_them():
+    from mesoloop.config import replace_values
+    from mesoloop.config import preset as get_preset
+
+    pos, rad, walls = [[0.0, 0.0], [2e-3, 0.0]], [R, R], [-0.01, 0.01, -0.01, 0.01]
+    # the skin: at most 2 smallest diameters, in both
+    DEMSystem(pos, rad, walls, skin=2 * (2 * R))
+    with pytest.raises(InputError, match="integration.skin must be in"):
+        DEMSystem(pos, rad, walls, skin=2.5 * (2 * R))
+    with pytest.raises(InputError, match="integration.skin must be in"):
+        replace_values(get_preset("demo"), {"integration": {"skin": 2.5}})
+    for name, kw, cfg in (("servo.gain", {"servo_gain": 1.5}, {"servo": {"gain": 1.5}}),
+                          ("damping.alpha", {"damping": 1.0}, {"damping": {"alpha": 1.0}}),
+                          ("contact.kn", {"kn": 0.0}, {"contact": {"kn": 0.0}})):
+        with pytest.raises(InputError, match=name):
+            DEMSystem(pos, rad, walls, **kw)
+        with pytest.raises(InputError, match=name):
+            replace_values(get_preset("demo"), cfg)

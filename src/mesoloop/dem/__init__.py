@@ -9,7 +9,7 @@ kernels compile (and are cached on disk) at their first call.
 
 from .biaxial import HISTORY_COLUMNS, BiaxialResult, record_strains, run_biaxial, system_from_config
 from .engine import WALL_NAMES, BlowUpError, DEMSystem, Measurement, critical_time_step
-from .export import export_snapshot
+from .export import export_series, export_snapshot
 from .sample import make_sample
 
 __all__ = [
@@ -25,4 +25,5 @@ __all__ = [
     "BiaxialResult",
     "HISTORY_COLUMNS",
     "export_snapshot",
+    "export_series",
 ]

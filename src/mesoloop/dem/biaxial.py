@@ -1,5 +1,9 @@
 """The biaxial compression test of the paper's Section 3.1, writing a run directory.
 
+This module is the protocol: the stage machine, the records, the checkpoints and the
+progress bar. It drives an :class:`~mesoloop.dem.interface.Engine` (the built-in numba
+engine or LAMMPS, see :func:`make_engine`) and knows nothing else of how disks move.
+
 Stages
 ------
 1. **isotropic**: the random loose sample is compressed by the four walls, each under the
@@ -7,13 +11,14 @@ Stages
    the mean unbalanced force over the mean contact force is below
    ``protocol.equilibrium_ratio`` and every wall stress is within
    ``protocol.stress_tolerance`` of sigma0 (checked every ``protocol.check_interval``
-   steps).
+   steps). A run started from a given packing (``start_from``) skips the radius growth
+   and only confirms this equilibrium.
 2. **biaxial**: friction ``contact.friction``; the top wall moves down at
    ``protocol.loading_velocity``, the bottom wall up at ``protocol.bottom_velocity`` (0:
    fixed), the side walls servo at sigma0, until ``protocol.max_axial_strain``.
 
-Measures (the history columns)
-------------------------------
+Measures (the history columns, :data:`mesoloop.rundir.HISTORY_COLUMNS`)
+----------------------------------------------------------------------
 With H0, W0 the box at the end of the isotropic stage and H, W the current box:
 axial strain (H0 - H)/H0 (compression positive); volumetric strain (W H - W0 H0)/(W0 H0)
 (dilation positive); sigma1 the top wall's stress, sigma1_bottom the bottom wall's,
@@ -23,15 +28,16 @@ stress; coordination number and rattlers over disk-disk contacts.
 Run directory
 -------------
 ``config.toml``, ``history.csv``, ``snapshots/NNNNN.npz`` and ``snapshots/index.csv``,
-``checkpoint/state.npz``; every file is written atomically. A checkpoint is written at the
-start, every ``records.checkpoint_every_s`` seconds, at the end of each stage, at
-``max_steps`` and on SIGINT/SIGTERM; :func:`run_biaxial` with ``resume=True`` carries on
-from it and repeats the history of a run that was never stopped, bit for bit.
+``checkpoint/state.npz`` (names in :mod:`mesoloop.rundir`); every file is written
+atomically, checkpoints flushed to the disk. The run holds the directory's lock
+(:class:`mesoloop.rundir.RunLock`) while it runs. A checkpoint is written at the start,
+every ``records.checkpoint_every_s`` seconds, at the end of each stage, at ``max_steps``
+and on SIGINT/SIGTERM; :func:`run_biaxial` with ``resume=True`` carries on from it and
+repeats the history of a run that was never stopped, bit for bit.
 """
 
 import math
 import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -40,21 +46,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import _io
-from ..config import DEMConfig, load_config, save_config, validate
+from .. import _io, rundir
+from .._progress import progress_bar
+from ..config import DEMConfig, load_config, replace_values, save_config, to_toml, validate
 from ..errors import InputError
-from .engine import BlowUpError, DEMSystem
+from ..rundir import HISTORY_COLUMNS, HISTORY_INT_COLUMNS, STAGES
+from .interface import BlowUpError
 from .sample import make_sample
 
-__all__ = ["HISTORY_COLUMNS", "BiaxialResult", "run_biaxial", "record_strains",
-           "system_from_config"]
+__all__ = ["HISTORY_COLUMNS", "ENGINES", "BiaxialResult", "run_biaxial", "record_strains",
+           "make_engine", "system_from_config"]
 
-HISTORY_COLUMNS = (
-    "time", "step", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "q",
-    "coordination_number", "n_contacts", "n_rattlers", "stage", "sigma1_bottom",
-    "love_xx", "love_yy", "love_xy", "unbalanced_ratio",
-)
-_STAGES = ("isotropic", "biaxial", "done")
+#: The engines by name: the class is imported when an engine is made.
+ENGINES = ("builtin", "lammps")
 _GROW_EVERY = 100  # steps between two radius updates of the growth
 _CHUNK = 1000  # steps between two looks at signals, the clock and the progress bar
 
@@ -74,6 +78,10 @@ class BiaxialResult:
         The rows of ``history.csv``.
     wall_time : float
         Seconds spent in this call.
+    signal : int or None
+        The signal that interrupted the run (``signal.SIGINT`` or ``signal.SIGTERM``).
+    engine : str
+        The engine that ran.
     """
 
     run_dir: Path
@@ -81,6 +89,8 @@ class BiaxialResult:
     steps: int
     history: pd.DataFrame
     wall_time: float
+    signal: int = None
+    engine: str = "builtin"
 
 
 def record_strains(config):
@@ -106,28 +116,16 @@ def record_strains(config):
     return hist, sorted(snaps)
 
 
-def system_from_config(config):
-    """A fresh :class:`DEMSystem` with the random sample of ``config`` (walls fixed).
+def _engine_class(name):
+    if name == "builtin":
+        from .engine import DEMSystem
 
-    The placement is shrunk to ``protocol.growth_packing_fraction`` (positions and radii
-    scaled alike, so nothing overlaps); the masses and the time step are those of the full
-    radii.
+        return DEMSystem
+    if name == "lammps":
+        from .lammps import LammpsEngine
 
-    Returns
-    -------
-    system : DEMSystem
-        With the shrunk radii.
-    final_radius : (N,) float
-        The radii the growth ends with, m.
-    """
-    s = config.sample
-    pos, rad, walls = make_sample(s.n_particles, s.d_min, s.d_max, aspect_ratio=s.aspect_ratio,
-                                  packing_fraction=s.initial_packing_fraction, seed=s.seed)
-    scale = math.sqrt(s.initial_packing_fraction / config.protocol.growth_packing_fraction)
-    system = DEMSystem(pos * scale, rad, walls * scale, **_engine_options(config))
-    system.radius = rad * scale
-    system.rebuild()
-    return system, rad
+        return LammpsEngine
+    raise InputError(f"unknown engine {name!r} (known: {', '.join(ENGINES)})", "engine")
 
 
 def _engine_options(config):
@@ -142,12 +140,64 @@ def _engine_options(config):
         parallel={"auto": None, "yes": True, "no": False}[i.threads])
 
 
-class _Driver:
-    """The stage machine around a :class:`DEMSystem`, with its records (checkpointed)."""
+def make_engine(config, position, radius, walls, engine="builtin", **options):
+    """An engine with the disks and walls given and the parameters of ``config``.
 
-    def __init__(self, config, run_dir):
+    Parameters
+    ----------
+    config : DEMConfig
+    position : (N, 2) float
+    radius : (N,) float
+        The radii that set the masses and the time step, m.
+    walls : (4,) float
+    engine : {"builtin", "lammps"}
+    **options
+        Passed on to the engine's class (e.g. ``servo_every`` for LAMMPS).
+    """
+    return _engine_class(engine)(position, radius, walls, **_engine_options(config), **options)
+
+
+def system_from_config(config, engine="builtin"):
+    """A fresh engine with the random sample of ``config`` (walls fixed).
+
+    The placement is shrunk to ``protocol.growth_packing_fraction`` (positions and radii
+    scaled alike, so nothing overlaps); the masses and the time step are those of the full
+    radii.
+
+    Returns
+    -------
+    system : Engine
+        With the shrunk radii.
+    final_radius : (N,) float
+        The radii the growth ends with, m.
+    """
+    s = config.sample
+    pos, rad, walls = make_sample(s.n_particles, s.d_min, s.d_max, aspect_ratio=s.aspect_ratio,
+                                  packing_fraction=s.initial_packing_fraction, seed=s.seed)
+    scale = math.sqrt(s.initial_packing_fraction / config.protocol.growth_packing_fraction)
+    system = make_engine(config, pos * scale, rad, walls * scale, engine)
+    system.set_radius(rad * scale)
+    return system, rad
+
+
+def _read_packing(path):
+    """Positions, radii and walls of a snapshot to start the biaxial stage from."""
+    arrays = rundir.read_snapshot_arrays(path)
+    if "walls" not in arrays:
+        raise InputError("has no walls: a packing to load needs x_left, x_right, y_bottom, "
+                         "y_top", path)
+    return (np.asarray(arrays["position"], np.float64), np.asarray(arrays["radius"], np.float64),
+            np.asarray(arrays["walls"], np.float64))
+
+
+class _Driver:
+    """The stage machine around an engine, with its records (checkpointed)."""
+
+    def __init__(self, config, run_dir, engine_name, writes=True):
         self.config = config
         self.run_dir = Path(run_dir)
+        self.engine_name = engine_name
+        self.writes = writes  # False on the MPI ranks other than 0
         self.hist_strains, self.snap_strains = record_strains(config)
         self.events = sorted(set(self.hist_strains) | set(self.snap_strains))
         self.system = None
@@ -158,6 +208,7 @@ class _Driver:
         self.snapshots = []
         self.final_radius = None
         self.scale = 1.0
+        self.checkpoint_step = 0
 
     def grow(self):
         """Set the radii of the growth at the current step (a no-op once it is over)."""
@@ -171,8 +222,7 @@ class _Driver:
         f = 1.0
         if p.growth_steps:
             f = self.scale + (1.0 - self.scale) * min(1.0, k / p.growth_steps)
-        sysm.radius = self.final_radius * f
-        sysm.needs_rebuild = True
+        sysm.set_radius(self.final_radius * f)
         if k >= p.growth_steps:
             s0 = p.confining_stress
             sysm.set_walls(["servo"] * 4, [s0] * 4)
@@ -185,21 +235,18 @@ class _Driver:
         st.update(
             d_stage=np.array(self.stage), d_next_event=np.array(self.next_event),
             d_h0=np.array(self.h0), d_w0=np.array(self.w0), d_rows=rows,
-            d_row_stage=np.array([_STAGES.index(r["stage"]) for r in self.rows], np.int64),
+            d_row_stage=np.array([STAGES.index(r["stage"]) for r in self.rows], np.int64),
             d_snapshots=np.array(self.snapshots, dtype=np.float64).reshape(-1, 6),
-            d_final_radius=self.final_radius, d_scale=np.array(self.scale))
-        path = self.run_dir / "checkpoint" / "state.npz"
-        with _io.atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **st)
+            d_final_radius=self.final_radius, d_scale=np.array(self.scale),
+            d_engine=np.array(self.engine_name),
+            d_config=np.frombuffer(to_toml(self.config).encode(), np.uint8))
+        if self.writes:
+            _io.write_npz(self.run_dir / rundir.CHECKPOINT, st, durable=True)
         self.checkpoint_step = self.system.step_count
 
-    def restore(self):
-        path = self.run_dir / "checkpoint" / "state.npz"
-        try:
-            with np.load(path) as data:
-                st = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
-            raise InputError(f"cannot read the checkpoint ({exc})", path) from None
+    def restore(self, st):
+        """Carry on from the checkpoint arrays ``st`` (see :func:`_read_checkpoint`)."""
+        path = self.run_dir / rundir.CHECKPOINT
         try:
             self._restore(st)
         except KeyError as exc:
@@ -208,7 +255,12 @@ class _Driver:
         self.checkpoint_step = self.system.step_count
 
     def _restore(self, st):
-        self.system = DEMSystem.from_state_dict(st)
+        name = str(st["d_engine"])
+        if name != self.engine_name:
+            raise InputError(f"the checkpoint was written by the {name!r} engine, not "
+                             f"{self.engine_name!r}; resume with --engine {name}",
+                             self.run_dir / rundir.CHECKPOINT)
+        self.system = _engine_class(name).from_state_dict(st)
         self.stage = int(st["d_stage"])
         self.next_event = int(st["d_next_event"])
         self.h0 = float(st["d_h0"])
@@ -217,9 +269,9 @@ class _Driver:
         self.rows = []
         for values, code in zip(st["d_rows"], st["d_row_stage"]):
             row = dict(zip(cols, values.tolist()))
-            for c in ("step", "n_contacts", "n_rattlers"):
+            for c in HISTORY_INT_COLUMNS:
                 row[c] = int(row[c])
-            row["stage"] = _STAGES[int(code)]
+            row["stage"] = STAGES[int(code)]
             self.rows.append(row)
         self.snapshots = [list(r) for r in st["d_snapshots"].tolist()]
         self.final_radius = st["d_final_radius"]
@@ -241,6 +293,9 @@ class _Driver:
         sigma1, sigma3 = ws[3], 0.5 * (ws[0] + ws[1])
         q = sigma1 - sigma3
         if history:
+            from .. import fabric
+
+            phi = fabric.area_fraction(sysm.radius, sysm.walls)
             self.rows.append({
                 "time": sysm.time, "step": sysm.step_count, "axial_strain": ea,
                 "volumetric_strain": ev, "sigma1": sigma1, "sigma3": sigma3, "q": q,
@@ -249,33 +304,45 @@ class _Driver:
                 "stage": stage_name, "sigma1_bottom": ws[2], "love_xx": me.love[0, 0],
                 "love_yy": me.love[1, 1], "love_xy": me.love[0, 1],
                 "unbalanced_ratio": me.unbalanced_ratio,
+                # what the field reports beside the paper's curves, from what every engine
+                # measures, so that both engines write them
+                "sin_phi_walls": fabric.mobilised_friction((sigma1, sigma3)),
+                "sin_phi_love": fabric.mobilised_friction(me.love),
+                "area_fraction": phi, "void_ratio": (1.0 - phi) / phi,
+                "mechanical_coordination_number": fabric.mechanical_coordination_number(
+                    me.contacts, sysm.n),
+                **fabric.fabric_measures(sysm.position, me.contacts, me.normal_force),
+                "kinetic_energy": me.kinetic_energy,
             })
-            _io.write_csv(self.run_dir / "history.csv", self.history_frame())
+            if self.writes:
+                _io.write_csv(self.run_dir / rundir.HISTORY, self.history_frame())
         if snapshot:
             index = len(self.snapshots)
-            path = self.run_dir / "snapshots" / f"{index:05d}.npz"
-            arrays = dict(
-                position=sysm.position, radius=sysm.radius, contacts=me.contacts,
-                normal_force=me.normal_force, shear_force=me.shear_force,
-                walls=sysm.walls.copy(), axial_strain=np.float64(ea),
-                volumetric_strain=np.float64(ev), q=np.float64(q),
-                wall_contacts=me.wall_contacts, wall_normal_force=me.wall_normal_force,
-                wall_shear_force=me.wall_shear_force, velocity=sysm.velocity,
-                omega=sysm.omega, step=np.int64(sysm.step_count), time=np.float64(sysm.time),
-                sigma1=np.float64(sigma1), sigma3=np.float64(sigma3),
-                sigma1_bottom=np.float64(ws[2]))
-            with _io.atomic_path(path) as tmp, open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
+            if self.writes:
+                rundir.write_snapshot(rundir.snapshot_path(self.run_dir, index), dict(
+                    position=sysm.position, radius=sysm.radius, contacts=me.contacts,
+                    normal_force=me.normal_force, shear_force=me.shear_force,
+                    walls=np.array(sysm.walls, dtype=np.float64),
+                    axial_strain=np.float64(ea), volumetric_strain=np.float64(ev),
+                    q=np.float64(q), wall_contacts=me.wall_contacts,
+                    wall_normal_force=me.wall_normal_force,
+                    wall_shear_force=me.wall_shear_force, velocity=sysm.velocity,
+                    omega=sysm.omega, step=np.int64(sysm.step_count),
+                    time=np.float64(sysm.time), sigma1=np.float64(sigma1),
+                    sigma3=np.float64(sigma3), sigma1_bottom=np.float64(ws[2])))
             self.snapshots.append([index, sysm.step_count, sysm.time, ea, ev, q])
-            frame = pd.DataFrame(self.snapshots, columns=["index", "step", "time", "axial_strain",
-                                                          "volumetric_strain", "q"])
-            frame.insert(0, "file", [f"{int(i):05d}.npz" for i in frame["index"]])
-            frame = frame.drop(columns="index").astype({"step": np.int64})
-            _io.write_csv(self.run_dir / "snapshots" / "index.csv", frame)
+            if self.writes:
+                _io.write_csv(self.run_dir / rundir.SNAPSHOT_INDEX, self.snapshot_frame())
 
     def history_frame(self):
         frame = pd.DataFrame(self.rows, columns=list(HISTORY_COLUMNS))
-        return frame.astype({"step": np.int64, "n_contacts": np.int64, "n_rattlers": np.int64})
+        return frame.astype({c: np.int64 for c in HISTORY_INT_COLUMNS})
+
+    def snapshot_frame(self):
+        cols = list(rundir.SNAPSHOT_INDEX_COLUMNS)
+        frame = pd.DataFrame(self.snapshots, columns=["index", *cols[1:]])
+        frame.insert(0, "file", [rundir.snapshot_name(i) for i in frame["index"]])
+        return frame.drop(columns="index").astype({"step": np.int64})
 
     # ------------------------------------------------------------ stages
     def start_biaxial(self):
@@ -315,7 +382,25 @@ class _Driver:
         return (w[3] - w[2]) <= self.h0 * (1.0 - e)
 
 
-def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, progress=False):
+def _config_difference(saved_toml, config):
+    """The parameters where the TOML text ``saved_toml`` and ``config`` differ, in words."""
+    import tomllib
+
+    from ..config import to_dict
+
+    try:
+        saved = tomllib.loads(saved_toml)
+    except tomllib.TOMLDecodeError:
+        return "the saved parameters cannot be read"
+    now = to_dict(config)
+    diff = [f"{s}.{k} = {saved.get(s, {}).get(k)!r} in the checkpoint, {v!r} now"
+            for s, table in now.items() for k, v in table.items()
+            if saved.get(s, {}).get(k) != v]
+    return "; ".join(diff[:3]) + ("; ..." if len(diff) > 3 else "") if diff else "formatting"
+
+
+def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, progress=False,
+                engine="builtin", start_from=None, engine_options=None):
     """Run the biaxial test (or carry on with one) and write its run directory.
 
     Parameters
@@ -324,13 +409,24 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
         Parameters of a new run (ignored with ``resume``, which reads
         ``run_dir/config.toml``).
     run_dir : str or os.PathLike
-        The run directory. A new run refuses a directory that already holds a run.
+        The run directory: a new run needs a new or empty folder.
     resume : bool
-        Carry on from ``run_dir/checkpoint``.
+        Carry on from ``run_dir/checkpoint``; its parameters must still be those of
+        ``run_dir/config.toml``.
     max_steps : int, optional
         Stop (with a checkpoint) once the run has done this many steps in total.
     progress : bool
-        Show a progress bar on stderr (stage, axial strain, q, steps/s, time left).
+        Show progress bars on stderr: the isotropic stage's approach to the equilibrium
+        criterion, then the axial strain with q and steps/s.
+    engine : {"builtin", "lammps"}
+        The engine that moves the disks.
+    start_from : path, optional
+        A snapshot (``.npz`` with positions, radii and walls) to start from instead of the
+        random sample and its radius growth: the isotropic stage then only brings it to
+        equilibrium under sigma0 (usually at once), and the biaxial stage follows. Its
+        number of disks replaces ``sample.n_particles`` in the written parameters.
+    engine_options : dict, optional
+        Extra options of the engine's class.
 
     Returns
     -------
@@ -345,39 +441,114 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     """
     t_start = time.perf_counter()
     if run_dir is None:
-        raise InputError("a run directory is needed", "-o")
+        raise InputError("a run directory is needed", "run_dir")
     run_dir = Path(run_dir)
     if max_steps is not None and max_steps < 0:
-        raise InputError(f"must not be negative, got {max_steps}", "--max-steps")
+        raise InputError(f"must not be negative, got {max_steps}", "max_steps")
+    options = dict(engine_options or {})
+    engine_cls = _engine_class(engine)  # an unknown or missing engine is refused first
+    writes = engine_cls.writes_files()
+    lock = rundir.RunLock(run_dir, "simulate") if writes else _NoLock()
     if resume:
-        if not (run_dir / "checkpoint" / "state.npz").is_file():
-            raise InputError("no checkpoint/state.npz to resume from", run_dir)
-        config = load_config(run_dir / "config.toml", base=DEMConfig())
-        driver = _Driver(config, run_dir)
-        driver.restore()
-        _io.write_csv(run_dir / "history.csv", driver.history_frame())
+        if start_from is not None:
+            raise InputError("a resumed run keeps its packing; start_from is for new runs",
+                             "start_from")
+        if not (run_dir / rundir.CHECKPOINT).is_file():
+            raise InputError(f"no {rundir.CHECKPOINT} to resume from", run_dir)
+        with lock:
+            rundir.clean_parts(run_dir)
+            st, config = _read_checkpoint(run_dir, writes)
+            driver = _Driver(config, run_dir, engine, writes)
+            driver.restore(st)
+            if writes:
+                _io.write_csv(run_dir / rundir.HISTORY, driver.history_frame())
+            return _run(driver, config, max_steps, progress, t_start)
+    if config is None:
+        raise InputError("a configuration is needed for a new run", "config")
+    validate(config)
+    p = config.protocol
+    # everything that may refuse the input comes before the first write
+    if start_from is not None:
+        pos, rad, walls = _read_packing(start_from)
+        if pos.shape[0] != config.sample.n_particles:
+            config = replace_values(config, {"sample": {"n_particles": int(pos.shape[0])}},
+                                    source=str(start_from))
+        driver = _Driver(config, run_dir, engine, writes)
+        driver.system = make_engine(config, pos, rad, walls, engine, **options)
+        driver.final_radius = rad.copy()
+        driver.scale = 1.0
+        driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
     else:
-        if config is None:
-            raise InputError("a configuration is needed for a new run", "config")
-        validate(config)
-        if (run_dir / "config.toml").exists() or (run_dir / "checkpoint").exists():
-            raise InputError("already holds a run; choose another directory or use --resume",
-                             run_dir)
-        driver = _Driver(config, run_dir)
-        # before any write: may refuse the sample
-        driver.system, driver.final_radius = system_from_config(config)
-        p = config.protocol
-        driver.scale = math.sqrt(config.sample.initial_packing_fraction / p.growth_packing_fraction)
+        driver = _Driver(config, run_dir, engine, writes)
+        driver.system, driver.final_radius = system_from_config(config, engine)
+        driver.scale = math.sqrt(config.sample.initial_packing_fraction
+                                 / p.growth_packing_fraction)
         driver.grow()
         if driver.scale == 1.0 or p.growth_steps == 0:
             driver.scale = 1.0
-            driver.system.radius = driver.final_radius.copy()
-            driver.system.rebuild()
+            driver.system.set_radius(driver.final_radius.copy())
             driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
-        save_config(config, run_dir / "config.toml",
-                    header="mesoloop simulate: the full resolved parameters of this run")
+    header = "mesoloop simulate: the full resolved parameters of this run"
+    if start_from is not None:
+        header += f"\nstarted from the packing of {Path(start_from).resolve()}"
+    header += f"\nengine: {engine}"
+    with lock:
+        if writes:
+            rundir.check_new_run(run_dir)
+        # the checkpoint first: it holds the parameters too, so a run killed between the
+        # two writes resumes (and gets its config.toml back)
         driver.checkpoint()
+        if writes:
+            save_config(config, run_dir / rundir.CONFIG, header=header)
+        return _run(driver, config, max_steps, progress, t_start)
 
+
+def _read_checkpoint(run_dir, writes):
+    """The checkpoint's arrays and the run's parameters, checked against each other.
+
+    ``config.toml`` must hold the parameters the checkpoint was made with (an edited file
+    is refused, naming what changed); where it is missing (a run killed before it was
+    written) it is written again from the checkpoint.
+    """
+    path = run_dir / rundir.CHECKPOINT
+    try:
+        st = _io.read_npz(path, "checkpoint file")
+    except InputError as exc:
+        raise InputError(f"cannot read the checkpoint: {exc.reason}", path) from None
+    if "d_config" not in st:
+        raise InputError("the checkpoint lacks 'd_config': it was written by another version "
+                         "of mesoloop", path)
+    saved = bytes(st["d_config"]).decode("utf-8", "replace")
+    config_path = run_dir / rundir.CONFIG
+    if not config_path.is_file():
+        import tomllib
+
+        try:
+            config = replace_values(DEMConfig(), tomllib.loads(saved), source=str(path))
+        except tomllib.TOMLDecodeError:
+            raise InputError("the checkpoint's parameters cannot be read", path) from None
+        if writes:
+            save_config(config, config_path, header="mesoloop simulate: the full resolved "
+                        "parameters of this run (restored from its checkpoint)")
+        return st, config
+    config = load_config(config_path, base=DEMConfig())
+    if saved != to_toml(config):
+        raise InputError(
+            f"no longer matches the parameters the checkpoint was made with "
+            f"({_config_difference(saved, config)}); restore it or start a new run",
+            config_path)
+    return st, config
+
+
+class _NoLock:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _run(driver, config, max_steps, progress, t_start):
     flag = {"signal": None}
     old = {}
     if threading.current_thread() is threading.main_thread():
@@ -392,13 +563,15 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     except BlowUpError as exc:
         raise BlowUpError(
             f"{exc}; the run is stopped and its last checkpoint (step {driver.checkpoint_step}) "
-            f"is kept in {run_dir / 'checkpoint'}", exc.step) from None
+            f"is kept in {driver.run_dir / rundir.CHECKPOINT_DIR}", exc.step) from None
     finally:
         bar.close()
         for sig, h in old.items():
             signal.signal(sig, h)
-    return BiaxialResult(run_dir=run_dir, status=status, steps=driver.system.step_count,
-                         history=driver.history_frame(), wall_time=time.perf_counter() - t_start)
+    return BiaxialResult(run_dir=driver.run_dir, status=status, steps=driver.system.step_count,
+                         history=driver.history_frame(),
+                         wall_time=time.perf_counter() - t_start, signal=flag["signal"],
+                         engine=driver.engine_name)
 
 
 def _loop(driver, config, max_steps, flag, bar):
@@ -406,13 +579,18 @@ def _loop(driver, config, max_steps, flag, bar):
     sysm = driver.system
     last_ckpt = time.perf_counter()
     while driver.stage < 2:
-        if flag["signal"] is not None:
+        # decided on rank 0 for all ranks: what follows is collective under MPI
+        stop, due = sysm.agree((flag["signal"],
+                                time.perf_counter() - last_ckpt
+                                > config.records.checkpoint_every_s))
+        if stop is not None:
+            flag["signal"] = stop
             driver.checkpoint()
             return "interrupted"
         if max_steps is not None and sysm.step_count >= max_steps:
             driver.checkpoint()
             return "max_steps"
-        if time.perf_counter() - last_ckpt > config.records.checkpoint_every_s:
+        if due:
             driver.checkpoint()
             last_ckpt = time.perf_counter()
         budget = _CHUNK if max_steps is None else min(_CHUNK, max_steps - sysm.step_count)
@@ -448,39 +626,66 @@ def _loop(driver, config, max_steps, flag, bar):
 
 
 class _Progress:
-    """A tqdm bar over the axial strain, with the stage, q and steps/s as postfix."""
+    """Progress of a run: the isotropic stage's approach to the equilibrium criterion, then
+    the axial strain with q and steps/s (one :func:`mesoloop._progress.progress_bar` each).
+
+    The approach is measured in decades of the unbalanced ratio: from the first ratio
+    measured after the growth to ``protocol.equilibrium_ratio``, never moving back.
+    """
 
     def __init__(self, driver, enabled):
         self.driver = driver
+        self.enabled = enabled
         self.ratio = math.nan
+        self.first_ratio = None
         self.bar = None
-        if enabled:
-            from tqdm import tqdm
+        self.bar_stage = None
+        self.t0 = time.perf_counter()
+        self.s0 = driver.system.step_count
 
-            self.total = driver.config.protocol.max_axial_strain * 100
-            # into a log file (not a terminal) a line every 30 s is enough
-            interval = 0.5 if sys.stderr.isatty() else 30.0
-            self.bar = tqdm(total=round(self.total, 6), unit="%", desc="isotropic",
-                            mininterval=interval, maxinterval=max(10.0, interval),
-                            bar_format="{desc} {percentage:3.0f}%|{bar}| eps_a "
-                                       "{n:.2f}/{total:.0f}% [{elapsed}<{remaining}] {postfix}")
-            self.t0 = time.perf_counter()
-            self.s0 = driver.system.step_count
+    def _open(self, stage):
+        if self.bar is not None:
+            self.bar.close()
+        self.bar_stage = stage
+        if stage == 0:
+            self.bar = progress_bar(total=100.0, desc="isotropic", unit="%",
+                                    fmt="{desc} {percentage:3.0f}%|{bar}| of the way to "
+                                        "equilibrium [{elapsed}] {postfix}")
+        else:
+            total = round(self.driver.config.protocol.max_axial_strain * 100, 6)
+            self.bar = progress_bar(total=total, desc="biaxial", unit="%",
+                                    fmt="{desc} {percentage:3.0f}%|{bar}| eps_a "
+                                        "{n:.2f}/{total:.0f}% [{elapsed}<{remaining}] "
+                                        "{postfix}")
 
     def update(self):
-        if self.bar is None:
+        if not self.enabled:
             return
         d, sysm = self.driver, self.driver.system
-        ea, _ = d.strains()
-        w = sysm.walls
-        sig = sysm.wall_force / (np.array([w[3] - w[2]] * 2 + [w[1] - w[0]] * 2) * sysm.thickness)
+        stage = min(d.stage, 1)
+        if stage != self.bar_stage:
+            self._open(stage)
+        w = np.asarray(sysm.walls)
+        sig = np.asarray(sysm.wall_force) / (np.array([w[3] - w[2]] * 2 + [w[1] - w[0]] * 2)
+                                             * sysm.thickness)
         rate = (sysm.step_count - self.s0) / max(time.perf_counter() - self.t0, 1e-9)
-        self.bar.set_description(_STAGES[min(d.stage, 1)], refresh=False)
-        post = f"q {sig[3] - 0.5 * (sig[0] + sig[1]):.4g} Pa, {rate:.0f} steps/s"
-        if d.stage == 0:
-            post += f", unbalanced {self.ratio:.2e}"
+        if stage == 0:
+            target = d.config.protocol.equilibrium_ratio
+            done = 0.0
+            if math.isfinite(self.ratio) and self.ratio > 0:
+                if self.first_ratio is None:
+                    self.first_ratio = max(self.ratio, 10 * target)
+                span = math.log(self.first_ratio / target)
+                done = min(1.0, max(0.0, math.log(self.first_ratio / self.ratio) / span))
+            post = (f"unbalanced {self.ratio:.2e} (target {target:.0e}), sigma "
+                    f"{sig.min():.4g}-{sig.max():.4g} Pa, {rate:.0f} steps/s")
+            value = max(self.bar.n, round(100.0 * done, 6))
+        else:
+            ea, _ = d.strains()
+            post = f"q {sig[3] - 0.5 * (sig[0] + sig[1]):.4g} Pa, {rate:.0f} steps/s"
+            value = round(min(ea * 100, self.bar.total), 6)
         self.bar.set_postfix_str(post, refresh=False)
-        self.bar.update(round(min(ea * 100, self.total), 6) - self.bar.n)
+        self.bar.update(value - self.bar.n)
 
     def close(self):
         if self.bar is not None:

@@ -27,87 +27,24 @@ checkpoint is exact and a resumed run repeats the uninterrupted one bit for bit.
 """
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import check_value, spec_of
 from ..errors import InputError
 from ..network.core import rattler_mask
 from . import _kernels as K
+from .interface import WALL_NAMES, BlowUpError, Engine, Measurement
 
 __all__ = ["DEMSystem", "Measurement", "BlowUpError", "critical_time_step", "WALL_NAMES",
            "PARALLEL_MIN", "MAX_SAFETY"]
 
-WALL_NAMES = ("left", "right", "bottom", "top")
-
-#: Largest accepted time step, in units of sqrt(m_min / k_max) (see the module notes).
-MAX_SAFETY = 0.8
+#: Largest accepted time step, in units of sqrt(m_min / k_max) (see the module notes):
+#: the bound of ``integration.safety_factor``.
+MAX_SAFETY = spec_of("integration.safety_factor")[0].le
 
 #: From this many disks on, :class:`DEMSystem` uses threads by default.
 PARALLEL_MIN = 2000
-
-
-class BlowUpError(RuntimeError):
-    """The simulation went bad (a non-finite value, or a disk left the box).
-
-    Attributes
-    ----------
-    step : int
-        The step at the end of which it was seen.
-    """
-
-    def __init__(self, message, step):
-        self.step = int(step)
-        super().__init__(message)
-
-
-@dataclass
-class Measurement:
-    """Contacts, forces and sums of a :class:`DEMSystem` at one instant.
-
-    Attributes
-    ----------
-    contacts : (M, 2) int
-        Touching disk-disk pairs (i < j), particle indices.
-    normal_force, shear_force : (M,) float
-        N. ``shear_force`` is the force of j on i along t = (-n_y, n_x), n from i to j.
-    wall_contacts : (K, 2) int
-        ``(particle, wall)`` with wall 0 left, 1 right, 2 bottom, 3 top.
-    wall_normal_force, wall_shear_force : (K,) float
-    wall_force : (4,) float
-        Normal force on each wall, N.
-    wall_stress : (4,) float
-        Wall force over its length times the thickness, Pa (compression positive).
-    love : (2, 2) float
-        Love stress of the sample, Pa, compression positive: (1/A) sum_c l_c (x) f_c over
-        disk-disk contacts (l centre to centre) and wall contacts (l centre to the wall),
-        f the force the particle exerts on its partner; A the box area times t.
-    kinetic_energy, elastic_energy : float
-        J (translation and rotation; normal and shear springs).
-    unbalanced_ratio : float
-        Mean |net force| over the disks (contacts and gravity, no damping) over the mean
-        |contact force| over all contacts; ``inf`` with no contact.
-    coordination_number : float
-        2 M / N (disk-disk contacts only).
-    n_rattlers : int
-        Disks left after removing, repeatedly, those with fewer than 2 disk-disk contacts
-        (the definition of :mod:`mesoloop.network`).
-    """
-
-    contacts: np.ndarray
-    normal_force: np.ndarray
-    shear_force: np.ndarray
-    wall_contacts: np.ndarray
-    wall_normal_force: np.ndarray
-    wall_shear_force: np.ndarray
-    wall_force: np.ndarray
-    wall_stress: np.ndarray
-    love: np.ndarray
-    kinetic_energy: float
-    elastic_energy: float
-    unbalanced_ratio: float
-    coordination_number: float
-    n_rattlers: int
 
 
 def critical_time_step(radius, density, thickness, stiffness_mode, effective_modulus, kn):
@@ -137,7 +74,7 @@ def critical_time_step(radius, density, thickness, stiffness_mode, effective_mod
     return math.sqrt(m_min / k_max)
 
 
-class DEMSystem:
+class DEMSystem(Engine):
     """Disks between four rigid walls, advanced by :meth:`run`.
 
     Parameters
@@ -186,6 +123,8 @@ class DEMSystem:
     radii and stiffnesses stored per pair at the last rebuild.
     """
 
+    name = "builtin"
+
     def __init__(self, position, radius, walls, *, density=2650.0, thickness=1.0,
                  stiffness_mode="deformability", effective_modulus=1.0e8, kn=1.0e8,
                  stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
@@ -214,19 +153,18 @@ class DEMSystem:
         if not inside.all():
             first = int(np.flatnonzero(~inside)[0])
             raise InputError(f"disk {first} has its centre outside the walls", "position")
-        for name, value in (("density", density), ("thickness", thickness),
-                            ("effective_modulus", effective_modulus), ("kn", kn),
-                            ("stiffness_ratio", stiffness_ratio)):
-            if not (math.isfinite(value) and value > 0):
-                raise InputError(f"must be positive, got {value}", name)
-        for name, value in (("friction", friction), ("wall_friction", wall_friction)):
-            if not (math.isfinite(value) and value >= 0):
-                raise InputError(f"must not be below 0, got {value}", name)
-        if not 0 <= damping < 1:
-            raise InputError(f"must be in [0, 1), got {damping}", "damping")
-        if stiffness_mode not in ("deformability", "constant"):
-            raise InputError(f"must be 'deformability' or 'constant', got {stiffness_mode!r}",
-                             "stiffness_mode")
+        # the parameters are judged by the specs of the configuration (one rule each,
+        # wherever a value enters); the message names the parameter
+        for name, value in (("sample.density", density), ("sample.thickness", thickness),
+                            ("contact.stiffness_mode", stiffness_mode),
+                            ("contact.effective_modulus", effective_modulus),
+                            ("contact.kn", kn), ("contact.stiffness_ratio", stiffness_ratio),
+                            ("contact.friction", friction),
+                            ("contact.wall_friction", wall_friction),
+                            ("damping.alpha", damping), ("integration.gravity", gravity),
+                            ("servo.gain", servo_gain),
+                            ("servo.max_velocity", servo_max_velocity)):
+            check_value(name, value, source="DEMSystem")
         self.n = n
         self.radius = rad
         self.position = pos
@@ -254,18 +192,16 @@ class DEMSystem:
         tc = critical_time_step(rad, density, thickness, stiffness_mode, effective_modulus, kn)
         self.critical_dt = tc
         if dt is None:
-            if not 0 < safety_factor <= MAX_SAFETY:
-                raise InputError(f"must be in (0, {MAX_SAFETY}], got {safety_factor}: a larger "
-                                 "time step makes a dense packing unstable", "safety_factor")
-            dt = safety_factor * tc
+            dt = check_value("integration.safety_factor", safety_factor, "DEMSystem") * tc
         elif not (0 < dt <= MAX_SAFETY * tc):
             raise InputError(
                 f"{dt:.3g} s is above {MAX_SAFETY} sqrt(m_min/k_max) = {MAX_SAFETY * tc:.3g} s, "
                 "where a dense packing is unstable", "dt")
         self.dt = float(dt)
         self.skin = float(skin) if skin is not None else 0.4 * float(rad.min())
-        if not self.skin > 0:
-            raise InputError(f"must be positive, got {self.skin}", "skin")
+        # the configuration gives the skin in units of d_min; here it is in metres
+        check_value("integration.skin", self.skin / (2.0 * float(rad.min())),
+                    source="DEMSystem skin (m) over the smallest diameter")
         self.wall_mode = np.zeros(4, np.int64)
         self.wall_target = np.zeros(4)
         self.wall_integral_steps = np.zeros(4)
@@ -282,6 +218,11 @@ class DEMSystem:
         self.rebuild()
 
     # ------------------------------------------------------------------ walls
+    def set_radius(self, radius):
+        """Give the disks new radii (masses stay); the lists are rebuilt before the next step."""
+        self.radius = np.array(radius, dtype=np.float64)
+        self.needs_rebuild = True
+
     def set_walls(self, modes, targets, integral_steps=None):
         """Choose how each wall moves.
 
@@ -348,6 +289,30 @@ class DEMSystem:
         self._scratch = np.empty((6, self.nb_j.shape[0]))
         self._frc = np.empty((3, self.n))
 
+    def _kernel_state(self, mu):
+        """The kernels' view of the state: ``(Disks, PairList, WallSet, Params)``.
+
+        Made afresh for every kernel call (a few microseconds, once per rebuild in a run),
+        not kept: it holds the arrays themselves, and code outside may put new arrays in the
+        attributes between runs (``radius``, ``position``, ...) or change a scalar (``dt``,
+        ``damping``). The scalars are made floats so that the kernels' types never change.
+        """
+        disks = K.Disks(self.position, self.velocity, self.omega, self.radius, self.mass,
+                        self.inertia, self.inv_mass, self.inv_inertia, self.ref_position,
+                        self._frc, self.block_out)
+        pairs = K.PairList(self.nb_start, self.nb_i, self.nb_j, self.pair_static, self.rv_start,
+                           self.rv_k, self.shear, self.pair_force, self._scratch)
+        walls = K.WallSet(self.walls, self.wall_velocity, self.wall_mode, self.wall_target,
+                          self.wall_integral_steps, self.wall_integral_velocity, self.wall_force,
+                          self.wall_stiffness, self.wall_shear, self.wall_cand_start,
+                          self.wall_cand, self.ref_walls)
+        prm = K.Params(float(self.kn_wall), float(self.inv_kappa), float(mu),
+                       float(self.wall_friction), float(self.damping), float(self.gravity),
+                       float(self.dt), float(self.thickness), float(self.servo_gain),
+                       float(self.servo_max_velocity), (0.5 * float(self.skin)) ** 2,
+                       1.5 * float(self.skin))
+        return disks, pairs, walls, prm
+
     @property
     def pair_kn(self):
         """(M,) normal stiffness of each listed pair, N/m."""
@@ -381,18 +346,8 @@ class DEMSystem:
         while done < n_steps:
             if self.needs_rebuild:
                 self.rebuild()
-            steps, status = K.run_steps(
-                self.position, self.velocity, self.omega, self.radius, self.mass,
-                self.inv_mass, self.inv_inertia, self.nb_i, self.nb_j, self.pair_static,
-                self.nb_start, self.rv_start, self.rv_k, self.shear, self.pair_force,
-                self._scratch, self._frc, self.wall_cand_start, self.wall_cand,
-                self.walls, self.wall_velocity, self.wall_shear, self.ref_position,
-                self.ref_walls, self.block_out, self.wall_mode, self.wall_target,
-                self.wall_force, self.wall_stiffness, self.wall_integral_steps,
-                self.wall_integral_velocity, self.kn_wall, self.inv_kappa, mu,
-                self.wall_friction, self.damping, self.gravity, self.dt, self.thickness,
-                self.servo_gain, self.servo_max_velocity, (0.5 * self.skin) ** 2,
-                1.5 * self.skin, float(stop_height), int(n_steps - done), self.parallel)
+            steps, status = K.run_steps(*self._kernel_state(mu), float(stop_height),
+                                        int(n_steps - done), self.parallel)
             done += steps
             self.step_count += steps
             if status & K.ST_BAD:
@@ -409,15 +364,24 @@ class DEMSystem:
         if not finite.all():
             i = int(np.flatnonzero(~finite)[0])
             return f"disk {i} has a non-finite position or rotation at step {self.step_count}"
-        out = (pos[:, 0] < w[0]) | (pos[:, 0] > w[1]) | (pos[:, 1] < w[2]) | (pos[:, 1] > w[3])
-        i = int(np.flatnonzero(out)[0])
-        return (f"disk {i} left the box at step {self.step_count} (centre {pos[i].tolist()}, "
-                f"walls {w.tolist()})")
-
-    @property
-    def time(self):
-        """Simulated time, s (steps times dt)."""
-        return self.step_count * self.dt
+        if not np.isfinite(w).all():
+            return f"a wall has a non-finite position at step {self.step_count} ({w.tolist()})"
+        # the kernel tested the disks against the walls of the start of the step; the walls
+        # have moved since by wall_velocity * dt (far, with an extreme servo velocity cap)
+        before = w - self.wall_velocity * self.dt
+        for box in (w, before):
+            out = ((pos[:, 0] < box[0]) | (pos[:, 0] > box[1]) | (pos[:, 1] < box[2])
+                   | (pos[:, 1] > box[3]))
+            if out.any():
+                i = int(np.flatnonzero(out)[0])
+                return (f"disk {i} left the box at step {self.step_count} (centre "
+                        f"{pos[i].tolist()}, walls {w.tolist()})")
+        # rounding put a disk on a wall's line: name the disk nearest to leaving
+        gap = np.minimum(np.minimum(pos[:, 0] - before[0], before[1] - pos[:, 0]),
+                         np.minimum(pos[:, 1] - before[2], before[3] - pos[:, 1]))
+        i = int(np.argmin(gap))
+        return (f"disk {i} reached a wall at step {self.step_count} (centre {pos[i].tolist()}, "
+                f"walls {w.tolist()}, wall velocities {self.wall_velocity.tolist()} m/s)")
 
     # ------------------------------------------------------------ measuring
     def measure(self, friction=None):
@@ -432,9 +396,7 @@ class DEMSystem:
         if self.needs_rebuild:
             self.rebuild()
         pairs, fn, fs, wpairs, wfn, wfs, wall_force, love, sums = K.measure(
-            self.position, self.velocity, self.omega, self.radius, self.mass, self.inertia,
-            self.nb_start, self.nb_j, self.pair_static, self.shear, self.walls,
-            self.wall_shear, self.kn_wall, self.inv_kappa, mu, self.wall_friction, self.gravity)
+            *self._kernel_state(mu))
         w = self.walls
         width, height = w[1] - w[0], w[3] - w[2]
         lengths = np.array([height, height, width, width]) * self.thickness
@@ -474,7 +436,8 @@ class DEMSystem:
         """The system :meth:`state_dict` was taken from, exactly."""
         self = cls.__new__(cls)
         for k in cls._ARRAYS:
-            setattr(self, k, np.ascontiguousarray(state[f"a_{k}"]))
+            # copies: two systems restored from one dict must not share their state
+            setattr(self, k, np.array(state[f"a_{k}"], order="C"))
         for k in cls._SCALARS:
             value = state[f"s_{k}"].item()
             setattr(self, k, value)
