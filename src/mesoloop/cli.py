@@ -1,28 +1,75 @@
 """The ``mesoloop`` command line.
 
 Thin by design: each command parses its options, calls the public API (the same functions
-a Python user calls) and prints. A user mistake raises :class:`mesoloop.InputError`, which
-is printed as one line on stderr with exit code 2; nothing else is caught.
+a Python user calls) and prints. Exit codes: 0 done; 2 a user mistake (an
+:class:`mesoloop.InputError`, printed as one line on stderr); 3 a simulation that blew up
+(:class:`mesoloop.dem.BlowUpError`, its step and disk named); 130 after SIGINT (Ctrl-C) and
+143 after SIGTERM, whatever the command was doing (long commands first save what they
+can: a checkpoint, the table of the images done). Anything else escaping is a bug in
+mesoloop and keeps its traceback.
 """
 
+import signal
 import sys
 
 import click
 
-from .errors import InputError
+from .errors import BlowUpError, InputError
 
 __all__ = ["main"]
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised where the process is (as Ctrl-C raises KeyboardInterrupt)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 class _Group(click.Group):
-    """A click group that turns :class:`InputError` into one line and exit code 2."""
+    """A click group that maps the library's outcomes to one line and an exit code."""
 
     def invoke(self, ctx):
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             return super().invoke(ctx)
         except InputError as exc:
             click.echo(f"mesoloop: error: {exc}", err=True)
             sys.exit(2)
+        except BlowUpError as exc:
+            click.echo(f"mesoloop: error: {exc}", err=True)
+            sys.exit(3)
+        except KeyboardInterrupt:
+            click.echo("mesoloop: interrupted", err=True)
+            sys.exit(130)
+        except _Terminated:
+            click.echo("mesoloop: terminated", err=True)
+            sys.exit(143)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _default_jobs():
+    from .pipeline import default_jobs
+
+    return default_jobs()
+
+
+def _progress_option(func):
+    """``--progress/--no-progress``, the same on every long command."""
+    return click.option("--progress/--no-progress", default=True, show_default=True,
+                        help="Progress bars on stderr (a line every 30 s into a file).")(func)
+
+
+def _jobs_options(func):
+    """``--jobs`` and ``--dask``: where the analysis of many snapshots or images runs."""
+    func = click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
+                        help="Send the work to this dask.distributed scheduler "
+                             "(mesoloop[dask]); the folder must be shared with the "
+                             "workers.")(func)
+    return click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+                        help="Processes on this machine (default: all cores).")(func)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -44,8 +91,24 @@ def main():
 # ---------------------------------------------------------------------------------------
 
 def _network_inputs(func):
-    """The options that name a contact-data source, shared by ``network`` and ``render``."""
+    """The options that name a contact-data source, shared by ``network`` and ``render``.
+
+    ``--format FMT INPUT...`` names any format of :mod:`mesoloop.network.formats`; the
+    older options stay as aliases of formats csv, lammps, rigidlibrary and snapshot.
+    """
     opts = [
+        click.argument("inputs", nargs=-1, type=click.Path()),
+        click.option("--format", "fmt", default=None, metavar="FMT",
+                     help="Format of INPUT...: csv, lammps, liggghts, mercurydpm, pegs, "
+                          "yade, rigidlibrary, snapshot (docs/formats.md). Inputs may be "
+                          "glob patterns (quote them)."),
+        click.option("--frame", type=int, default=None,
+                     help="Frame of a multi-frame input, 0-based (default -1: the last)."),
+        click.option("--step", type=int, default=None,
+                     help="Pick the frame by its timestep (not with --frame)."),
+        click.option("--option", "format_options", multiple=True, metavar="KEY=VALUE",
+                     help="A reader option of the format (repeatable), e.g. "
+                          "--option 'layout=pos id force delta'."),
         click.option("--particles", type=click.Path(dir_okay=False),
                      help="CSV with columns id,x,y,radius."),
         click.option("--contacts", type=click.Path(dir_okay=False),
@@ -69,10 +132,27 @@ def _network_inputs(func):
 
 
 def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrary, snapshot,
-                  example, periodic):
+                  example, periodic, fmt=None, inputs=(), frame=None, step=None,
+                  format_options=()):
     from .network import read_network
     from .network.examples import example_files
 
+    if fmt is not None or inputs:
+        if fmt is None:
+            raise InputError("INPUT... needs --format FMT", "--format")
+        if any(x is not None for x in (particles, contacts, lammps_dump, lammps_contacts,
+                                       rigidlibrary, snapshot)) or example:
+            raise InputError("--format takes its inputs as arguments; give no other input "
+                             "option", "--format")
+        from .network.formats import parse_options, read_frame
+
+        options = parse_options(fmt, format_options)
+        if periodic is not None:
+            options["cell"] = tuple(periodic)
+        return read_frame(fmt, list(inputs), frame=-1 if frame is None else frame,
+                          step=step, **options)
+    if frame is not None or step is not None or format_options:
+        raise InputError("--frame, --step and --option go with --format", "--format")
     if example:
         if any(x is not None for x in (particles, contacts, lammps_dump, rigidlibrary,
                                        snapshot)):
@@ -87,15 +167,19 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
 @_network_inputs
 @click.option("-o", "--out", required=True, type=click.Path(file_okay=False),
               help="Output folder for loops.csv and summary.json.")
-def network(out, **inputs):
+@click.option("--allow-crossings", is_flag=True,
+              help="Trace a network whose branches cross and list the crossings in "
+                   "summary.json instead of refusing it.")
+def network(out, allow_crossings, **inputs):
     """Exact contact loops of a contact network (faces of the planar contact graph)."""
     from .network import find_loops
     from .network.summary import write_network_results
 
     net = _load_network(**inputs)
-    loops = find_loops(net)
-    s = write_network_results(out, net, loops,
-                              **{k: v for k, v in inputs.items() if v not in (None, False)})
+    loops = find_loops(net, allow_crossings=allow_crossings)
+    s = write_network_results(out, net, loops, allow_crossings=allow_crossings,
+                              **{k: (list(v) if isinstance(v, tuple) else v)
+                                 for k, v in inputs.items() if v not in (None, False, ())})
     eu = s["euler"]
     nf = s["number_fraction"]
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
@@ -105,6 +189,10 @@ def network(out, **inputs):
                                                       for k, v in nf.items()))
     click.echo(f"Euler {eu['formula']}: expected {eu['expected']}, "
                f"{'holds' if eu['holds'] else 'DOES NOT HOLD'}")
+    if s["crossings"]["count"]:
+        click.echo(f"warning: {s['crossings']['count']} pairs of crossing branches (listed in "
+                   "summary.json): these loops are faces of the drawing, not of a packing",
+                   err=True)
     click.echo(f"wrote {out}/loops.csv and {out}/summary.json")
 
 
@@ -236,10 +324,11 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
                    "not needed for images that mesoloop wrote).")
 @click.option("--truth-margin", type=int, default=10, show_default=True,
               help="Margin in pixels the image was rendered with.")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@_progress_option
+@_jobs_options
 def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_border,
               min_area, probe, flatten, truth, truth_px_per_m, truth_px_per_diameter,
-              truth_margin, no_progress):
+              truth_margin, progress, jobs, dask_address):
     """Contact loops of contact-network IMAGES (files or glob patterns) by the Q-Y technique.
 
     A bad image gets one error line and is skipped; the exit code is 2 if any failed.
@@ -248,22 +337,27 @@ def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_bord
 
     truth_fn = None
     if truth is not None:
+        import functools
+
         from .image.evaluate import truth_from_snapshot
 
-        def truth_fn(path, result):
-            return truth_from_snapshot(truth, path, result, px_per_m=truth_px_per_m,
-                                       px_per_diameter=truth_px_per_diameter,
-                                       margin_px=truth_margin)
+        # a partial of a module-level function: picklable for --jobs and --dask
+        truth_fn = functools.partial(truth_from_snapshot, truth, px_per_m=truth_px_per_m,
+                                     px_per_diameter=truth_px_per_diameter,
+                                     margin_px=truth_margin)
 
     lines = "auto" if invert is None else ("light" if invert else "dark")
     table, failures = process_images(
         images, out, truth=truth_fn, steps=steps, compare=compare,
-        include_border=include_border, progress=not no_progress, lines=lines,
+        include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
+        dask=dask_address, lines=lines,
         min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten)
+    from .rundir import LOOP_TYPES, NUMBER_COLUMNS
+
     for _, row in table.iterrows():
         click.echo(f"{row['stem']}: {row['n_loops']} loops ({row['sides_definition']} "
-                   "sides): " + ", ".join(f"L{k} {100 * row[f'omega_{k}']:.1f}%"
-                                          for k in ("3", "4", "5", "6+")))
+                   "sides): " + ", ".join(f"{t} {100 * row[c]:.1f}%"
+                                          for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
     if len(table):
         click.echo(f"wrote {len(table)} image(s) to {out} (indexes.csv)")
     if failures:
@@ -273,12 +367,13 @@ def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_bord
 
 
 # ---------------------------------------------------------------------------------------
-# simulate
+# simulate, run (the DEM parameters)
 # ---------------------------------------------------------------------------------------
 
 
 def _dem_options(func):
-    """The options that choose the DEM parameters, shared by ``simulate`` and ``run``."""
+    """The options that choose the DEM parameters and engine, shared by ``simulate`` and
+    ``run``."""
     opts = [
         click.option("--preset", "preset_name", type=click.Choice(["paper", "demo"]),
                      default=None,
@@ -291,101 +386,199 @@ def _dem_options(func):
                      default=None,
                      help="TOML parameter file (any subset of the sections of "
                           "RUN/config.toml)."),
+        click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+                     help="Set one parameter (repeatable), e.g. --set "
+                          "contact.friction=0.3; applied after --config and the options "
+                          "above."),
+        click.option("--engine", type=click.Choice(["builtin", "lammps"]), default="builtin",
+                     show_default=True,
+                     help="The DEM engine: ours, or LAMMPS (mesoloop[lammps]; under MPI "
+                          "for runs that outgrow one machine)."),
+        click.option("--ranks", type=click.IntRange(min=1), default=None,
+                     help="Run under the mpiexec of the mpich wheel with this many MPI "
+                          "ranks (--engine lammps; for users without an MPI "
+                          "installation)."),
+        click.option("--start-from", type=click.Path(dir_okay=False), default=None,
+                     help="Start the biaxial stage from this packing (a snapshot .npz with "
+                          "positions, radii and walls) instead of a new sample."),
+        click.option("--max-steps", type=click.IntRange(min=0), default=None,
+                     help="Stop with a checkpoint after this many steps in total."),
     ]
     for opt in reversed(opts):
         func = opt(func)
     return func
 
 
-def _dem_config(preset_name, config_file, particles, seed, max_axial_strain):
-    """The DEM parameters from a preset, a TOML file and the command's overrides."""
-    from .config import load_config, preset, replace_values
+def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain, sets,
+                start_from):
+    """The parameters of a new run, or None for a resumed one (which keeps its own)."""
+    from .config import resolve_config
 
-    base = preset(preset_name) if preset_name else None
-    config = load_config(config_file, base=base) if config_file else (base or preset("paper"))
-    changes = {}
+    given = [preset_name, particles, max_axial_strain, seed, config_file, start_from]
+    if resume:
+        if any(v is not None for v in given) or sets:
+            raise InputError("a resumed run keeps its RUN/config.toml; give only "
+                             "--max-steps", "--resume")
+        return None
+    overrides = {}
     if particles is not None:
-        changes.setdefault("sample", {})["n_particles"] = particles
+        overrides.setdefault("sample", {})["n_particles"] = particles
     if seed is not None:
-        changes.setdefault("sample", {})["seed"] = seed
+        overrides.setdefault("sample", {})["seed"] = seed
     if max_axial_strain is not None:
-        changes.setdefault("protocol", {})["max_axial_strain"] = max_axial_strain
-    return replace_values(config, changes, source="options")
+        overrides.setdefault("protocol", {})["max_axial_strain"] = max_axial_strain
+    return resolve_config(preset_name, config_file, overrides, sets)
+
+
+def _under_mpi(ranks, engine):
+    """With ``--ranks N``: run this very command under the mpich wheel's mpiexec and exit."""
+    if ranks is None:
+        return
+    if engine != "lammps":
+        raise InputError("MPI ranks are for the LAMMPS engine; add --engine lammps", "--ranks")
+    import subprocess
+
+    from .dem.lammps import mpiexec_command
+
+    argv, skip = [], False
+    for arg in sys.argv[1:]:
+        if skip:
+            skip = False
+            continue
+        if arg == "--ranks":
+            skip = True
+            continue
+        if arg.startswith("--ranks="):
+            continue
+        argv.append(arg)
+    # -P: the folder the user is in is not put on sys.path (a lammps.py there would shadow
+    # the lammps module)
+    cmd = mpiexec_command(ranks, [sys.executable, "-P", "-m", "mesoloop", *argv])
+    sys.exit(subprocess.call(cmd))
+
+
+def _interrupted(res, again):
+    """Exit 130 (SIGINT) or 143 (SIGTERM) after an interrupted simulation, saying how to
+    carry on."""
+    click.echo(f"interrupted; checkpoint written; carry on with: {again}")
+    sys.exit(143 if res.signal == signal.SIGTERM else 130)
 
 
 @main.command()
 @_dem_options
-@click.option("--max-steps", type=int, default=None,
-              help="Stop with a checkpoint after this many steps in total.")
 @click.option("--resume", type=click.Path(file_okay=False), default=None,
               help="Carry on with the run in this directory from its checkpoint.")
 @click.option("-o", "--out", type=click.Path(file_okay=False), default=None,
-              help="Run directory to create.")
-@click.option("--progress/--no-progress", default=True, show_default=True)
-def simulate(preset_name, particles, max_axial_strain, seed, config_file, max_steps, resume, out,
-             progress):
+              help="Run directory to create (new or empty).")
+@_progress_option
+def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
+             start_from, max_steps, resume, out, progress):
     """DEM biaxial compression test (the paper's Section 3.1) -> run directory."""
-    from .dem import BlowUpError, run_biaxial
+    from .dem import run_biaxial
 
-    if resume is not None:
-        if out is not None and out != resume:
-            raise InputError("give either --resume RUN or -o RUN, not both", "--resume")
-        if any(v is not None for v in (preset_name, particles, max_axial_strain, seed,
-                                       config_file)):
-            raise InputError("a resumed run keeps its RUN/config.toml; give only --max-steps",
-                             "--resume")
-        run_dir, config = resume, None
-    else:
-        if out is None:
-            raise InputError("a run directory is needed", "-o")
-        config = _dem_config(preset_name, config_file, particles, seed, max_axial_strain)
-        run_dir = out
-    try:
-        res = run_biaxial(config, run_dir, resume=resume is not None, max_steps=max_steps,
-                          progress=progress)
-    except BlowUpError as exc:
-        click.echo(f"mesoloop: error: {exc}", err=True)
-        sys.exit(3)
+    _under_mpi(ranks, engine)
+    if resume is not None and out is not None and out != resume:
+        raise InputError("give either --resume RUN or -o RUN, not both", "--resume")
+    run_dir = resume if resume is not None else out
+    if run_dir is None:
+        raise InputError("a run directory is needed", "-o")
+    config = _dem_config(resume is not None, preset_name, config_file, particles, seed,
+                         max_axial_strain, sets, start_from)
+    res = run_biaxial(config, run_dir, resume=resume is not None, max_steps=max_steps,
+                      progress=progress, engine=engine, start_from=start_from)
+    if res.status == "interrupted":
+        _interrupted(res, f"mesoloop simulate --resume {run_dir}")
+    if not _rank_zero(engine):
+        return
     last = res.history.iloc[-1] if len(res.history) else None
     where = "" if last is None else f", axial strain {last['axial_strain']:.4f}, q {last['q']:.1f} Pa"
     click.echo(f"{res.status}: {res.steps} steps{where}, {res.wall_time:.1f} s; run in {run_dir}")
-    if res.status == "interrupted":
-        click.echo(f"checkpoint written; carry on with: mesoloop simulate --resume {run_dir}")
-        sys.exit(130)
+
+
+def _rank_zero(engine):
+    from .dem.biaxial import _engine_class
+
+    return _engine_class(engine).writes_files()
 
 
 @main.command("export")
-@click.argument("snapshot", type=click.Path(dir_okay=False))
+@click.argument("sources", nargs=-1, required=True, type=click.Path(), metavar="SNAPSHOT...")
 @click.option("-o", "--out", type=click.Path(dir_okay=False), required=True,
-              help="Output file: .dump (LAMMPS dump text, OVITO) or .vtk (ParaView).")
-@click.option("--format", "fmt", type=click.Choice(["dump", "vtk"]), default=None,
+              help="Output file: .dump (OVITO), .vtk (legacy VTK), .vtp (VTK XML: network + "
+                   "NAME_loops.vtp) or .pvd (a series: ParaView collection of .vtp files).")
+@click.option("--format", "fmt", type=click.Choice(["dump", "vtk", "vtp"]), default=None,
               help="Default: from the suffix of --out.")
-def export_cmd(snapshot, out, fmt):
-    """Write a snapshot (RUN/snapshots/NNNNN.npz) for OVITO or ParaView."""
-    from .dem import export_snapshot
+def export_cmd(sources, out, fmt):
+    """Write snapshots (RUN/snapshots/NNNNN.npz, or RUN itself) for OVITO or ParaView."""
+    from .dem.export import export_series, export_snapshot
 
-    path = export_snapshot(snapshot, out, fmt)
+    if out.lower().endswith(".pvd"):
+        if fmt not in (None, "vtp"):
+            raise InputError("a .pvd collection holds .vtp files", "--format")
+        source = sources[0] if len(sources) == 1 else list(sources)
+        path = export_series(source, out)
+    else:
+        if len(sources) != 1:
+            raise InputError("one snapshot per file; write several to a .pvd collection",
+                             "-o")
+        path = export_snapshot(sources[0], out, fmt)
     click.echo(f"wrote {path}")
 
 
 # ---------------------------------------------------------------------------------------
-# analyse, report (the whole study on a run directory)
+# analyse, report, run (the whole study on a run directory)
 # ---------------------------------------------------------------------------------------
 
 @main.command()
-@click.argument("run", type=click.Path(file_okay=False))
+@click.argument("inputs", nargs=-1, required=True, type=click.Path())
+@click.option("--format", "fmt", default=None, metavar="FMT",
+              help="Analyse a time series of your own data in this format (docs/formats.md) "
+                   "instead of a run: INPUT... are its files (glob patterns allowed).")
+@click.option("-o", "--out", type=click.Path(file_okay=False), default=None,
+              help="With --format: the folder to write (new or empty).")
+@click.option("--macro", type=click.Path(dir_okay=False), default=None,
+              help="With --format: CSV with a step column and any of axial_strain, "
+                   "volumetric_strain, q, joined to the frames by step.")
+@click.option("--option", "format_options", multiple=True, metavar="KEY=VALUE",
+              help="With --format: a reader option of the format (repeatable).")
 @click.option("--images/--no-images", default=True, show_default=True,
               help="Also render each snapshot and recognise its loops from the image.")
 @click.option("--px-per-diameter", type=float, default=20.0, show_default=True,
               help="Rendering scale of the images.")
 @click.option("--line-width", type=float, default=2.0, show_default=True,
               help="Line width of the images in pixels.")
-def analyse(run, images, px_per_diameter, line_width):
-    """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv)."""
+@_jobs_options
+@_progress_option
+def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
+            jobs, dask_address, progress):
+    """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv), or of every
+    frame of --format FMT INPUT... (writes OUT/indexes.csv; then mesoloop report OUT).
+
+    A rerun after an interruption redoes only the snapshots whose results are missing.
+    """
+    if fmt is not None:
+        from .network.formats import parse_options
+        from .series import analyse_series
+
+        if out is None:
+            raise InputError("--format needs -o OUT, the folder to write", "-o")
+        table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
+                               dask=dask_address, images=images, progress=progress,
+                               px_per_diameter=px_per_diameter, line_width=line_width,
+                               **parse_options(fmt, format_options))
+        click.echo(f"{table['snapshot'].nunique()} frames, methods "
+                   f"{', '.join(dict.fromkeys(table['method']))}: wrote {out}/indexes.csv")
+        return
+    if out is not None or macro is not None or format_options:
+        raise InputError("-o, --macro and --option go with --format", "--format")
+    if len(inputs) != 1:
+        raise InputError("give one run directory (or --format FMT INPUT...)", "RUN")
     from .pipeline import analyse_run
 
+    run = inputs[0]
     table = analyse_run(run, images=images, px_per_diameter=px_per_diameter,
-                        line_width=line_width, progress=True)
+                        line_width=line_width, progress=progress, jobs=jobs,
+                        dask=dask_address)
     click.echo(f"{table['snapshot'].nunique()} snapshots, methods "
                f"{', '.join(dict.fromkeys(table['method']))}: wrote {run}/indexes.csv")
 
@@ -401,12 +594,10 @@ def analyse(run, images, px_per_diameter, line_width):
 @click.option("--no-stats", is_flag=True, help="Only draw the report from existing files.")
 def report(run, method, max_axial_strain, components, no_stats):
     """Statistics (RUN/stats/) and the HTML report (RUN/report.html) of RUN."""
-    from pathlib import Path
-
     from .pipeline import run_statistics
     from .report import write_report
 
-    if not no_stats and (Path(run) / "indexes.csv").is_file():
+    if not no_stats:
         res = run_statistics(run, method=method, max_axial_strain=max_axial_strain,
                              n_components=components)
         p = res.pca
@@ -426,34 +617,23 @@ def report(run, method, max_axial_strain, components, no_stats):
 @click.option("--method", default=None,
               help="Indexes used by the statistics (default: image, else graph_junctions).")
 @click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
-              help="Run directory.")
-def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, resume, images,
-            method, out):
+              help="Run directory (new or empty, or the run to resume).")
+@_jobs_options
+@_progress_option
+def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
+            start_from, max_steps, resume, images, method, out, jobs, dask_address, progress):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
-    from .dem import BlowUpError, run_biaxial
-    from .pipeline import analyse_run, run_statistics
-    from .report import write_report
+    from .pipeline import run_study
 
-    if resume:
-        if any(v is not None for v in (preset_name, particles, max_axial_strain, seed,
-                                       config_file)):
-            raise InputError("a resumed run keeps its RUN/config.toml", "--resume")
-        config = None
-    else:
-        config = _dem_config(preset_name, config_file, particles, seed, max_axial_strain)
-    try:
-        res = run_biaxial(config, out, resume=resume, progress=True)
-    except BlowUpError as exc:
-        click.echo(f"mesoloop: error: {exc}", err=True)
-        sys.exit(3)
-    if res.status == "interrupted":
-        click.echo(f"interrupted; carry on with: mesoloop run --resume -o {out}")
-        sys.exit(130)
-    click.echo(f"simulation {res.status}: {res.steps} steps, {res.wall_time:.1f} s")
-    table = analyse_run(out, images=images, progress=True)
-    click.echo(f"loops of {table['snapshot'].nunique()} snapshots: wrote {out}/indexes.csv")
-    stats = run_statistics(out, method=method)
-    p = stats.pca
-    click.echo(f"statistics on {stats.table.n_rows} rows: {p.n_components} components, "
-               f"{p.cumulative_pct[p.n_components - 1]:.2f} % of the variance")
-    click.echo(f"wrote {write_report(out, method=method)}")
+    _under_mpi(ranks, engine)
+    config = _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain,
+                         sets, start_from)
+    res = run_study(config, out, resume=resume, images=images, method=method,
+                    progress=progress, engine=engine, jobs=jobs, dask=dask_address,
+                    start_from=start_from, max_steps=max_steps, echo=click.echo)
+    sim = res.simulation
+    if sim.status == "interrupted":
+        _interrupted(sim, f"mesoloop run --resume -o {out}")
+    if sim.status == "max_steps" and _rank_zero(engine):
+        click.echo(f"stopped at {sim.steps} steps (--max-steps); carry on with: "
+                   f"mesoloop run --resume -o {out}")

@@ -1,17 +1,21 @@
 """The whole study on one run directory: snapshots -> loops -> indexes -> statistics -> report.
 
-This is the only module that knows every stage; each stage stays usable on its own. The
-run directory layout is the one of the project's design notes::
+This is the only module that knows every stage; each stage stays usable on its own, and
+:func:`run_study` does what ``mesoloop run`` does. The run directory's names are those of
+:mod:`mesoloop.rundir`::
 
     RUN/snapshots/NNNNN.npz  ->  RUN/loops/NNNNN_graph.csv   (exact loops, network module)
                              ->  RUN/images/NNNNN.png        (rendered contact network)
                              ->  RUN/loops/NNNNN_image.csv   (Q-Y loops from the image)
+                             ->  RUN/loops/NNNNN_rows.json   (the snapshot's index rows,
+                                                              written last: its results
+                                                              are complete or absent)
     all snapshots            ->  RUN/indexes.csv             (one row per snapshot and method;
                                                               provenance in indexes.json)
     RUN/indexes.csv          ->  RUN/stats/                  (Pearson, PCA, regression)
     everything               ->  RUN/report.html
 
-Methods in ``indexes.csv`` (column ``method``):
+Methods in ``indexes.csv`` (column ``method``, :data:`mesoloop.rundir.METHODS`):
 
 ``graph``
     exact loops, sides = particles around the loop;
@@ -21,32 +25,53 @@ Methods in ``indexes.csv`` (column ``method``):
     loops recognised from the rendered image, sides = Q-Y junction corners (the paper's);
 ``image_bends``
     the same loops with bends (2-contact particles) counted too.
+
+Snapshots are analysed in ``jobs`` processes on this machine, or as tasks of a
+``dask.distributed`` cluster (``dask``: the scheduler's address; the run directory must
+then be on a file system that the workers share). The outputs are the same bytes whatever
+the parallelism, and a rerun after a kill redoes only the snapshots whose results are
+missing.
 """
 
+import json
+import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from . import rundir
 from ._csv import write_columns
 from ._io import provenance, write_csv, write_json
+from ._progress import progress_bar, progress_write
 from .errors import InputError
 from .indexes import index_columns, loop_indexes
 
-__all__ = ["METHODS", "STRAIN_SLACK", "analyse_snapshot", "analyse_run", "run_statistics"]
+__all__ = ["METHODS", "STRAIN_SLACK", "StudyResult", "analyse_snapshot", "analyse_network",
+           "analyse_run",
+           "list_snapshots", "run_statistics", "run_study", "default_jobs"]
 
-METHODS = ("graph", "graph_junctions", "image", "image_bends")
+METHODS = rundir.METHODS
 
 #: Snapshots are taken at the first step past each strain mark (0.1 %, 0.2 %, ...), so a
 #: row at 2.00004 % belongs to the 2 % mark: strain limits get this much slack.
 STRAIN_SLACK = 1e-4
 
 #: Scalars of a snapshot copied into its rows of ``indexes.csv``.
-_MACRO = ("axial_strain", "volumetric_strain", "q")
+_MACRO = rundir.MACRO_COLUMNS
+
+
+def default_jobs():
+    """The number of processes analyses use by default: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on every system
+        return max(1, os.cpu_count() or 1)
 
 
 def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                     loops_dir=None, images_dir=None):
+                     loops_dir=None, images_dir=None, scalars=()):
     """Loops and indexes of one snapshot, by every method.
 
     Parameters
@@ -59,6 +84,9 @@ def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
         Rendering scale (pixels per mean diameter) and line width (pixels).
     loops_dir, images_dir : path, optional
         Where to write the loop tables and the image (nothing is written when None).
+    scalars : sequence of str
+        Further scalars of the snapshot copied into its rows after the macro columns
+        (e.g. ``step``, ``time`` for a series of the user's frames); NaN where absent.
 
     Returns
     -------
@@ -66,14 +94,27 @@ def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
         One row per method: ``snapshot, method`` and the snapshot's macro scalars, network
         counts, ``n_loops, n_small, omega_3 .. omega_6+, A_3 .. A_6+``.
     """
-    from .network import euler_check, find_loops, read_snapshot, render_network
+    from .network import read_snapshot
 
     path = Path(path)
-    net = read_snapshot(path)
+    return analyse_network(read_snapshot(path), path.stem, images=images,
+                           px_per_diameter=px_per_diameter, line_width=line_width,
+                           loops_dir=loops_dir, images_dir=images_dir, scalars=scalars)
+
+
+def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=2.0,
+                    loops_dir=None, images_dir=None, scalars=()):
+    """Loops and indexes of one network by every method (see :func:`analyse_snapshot`).
+
+    ``stem`` names the rows (column ``snapshot``) and the files written; the macro and
+    other scalars come from ``net.meta``.
+    """
+    from .network import euler_check, find_loops, render_network
+
     loops = find_loops(net)
     eu = euler_check(net, loops)
-    base = {"snapshot": path.stem}
-    for key in _MACRO:
+    base = {"snapshot": stem}
+    for key in (*_MACRO, *scalars):
         value = net.meta.get(key)
         base[key] = float(value) if value is not None else np.nan
     base.update(n_particles=net.n_particles, n_contacts=net.n_contacts,
@@ -81,61 +122,206 @@ def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
                 mechanical_coordination_number=net.mechanical_coordination_number,
                 euler_holds=eu["holds"])
     rows = []
-    for method, sides in (("graph", loops.sides), ("graph_junctions", loops.junction_sides)):
+    for method, sides in ((rundir.GRAPH, loops.sides),
+                          (rundir.GRAPH_JUNCTIONS, loops.junction_sides)):
         rows.append({**base, "method": method, **index_columns(loop_indexes(sides,
                                                                             loops.area))})
     if loops_dir is not None:
-        write_columns(Path(loops_dir) / f"{path.stem}_graph.csv", loops.columns())
+        write_columns(Path(loops_dir) / f"{stem}_{rundir.GRAPH}.csv", loops.columns())
     if images:
         from .image import recognize
 
         rend = render_network(net, px_per_diameter=px_per_diameter, line_width=line_width)
         if images_dir is not None:
-            rend.save(Path(images_dir) / f"{path.stem}.png")
-        res = recognize(rend.image, bends=True, px_per_m=rend.px_per_m)
-        t = res.table
+            rend.save(Path(images_dir) / f"{stem}.png")
+        if net.n_contacts == 0:
+            # a frame before the first contact (a loose packing) draws a blank image: it
+            # has no loops, rather than being a bad image
+            t = pd.DataFrame({"border": np.zeros(0, bool), "area": np.zeros(0),
+                              "junction_sides": np.zeros(0, np.int64),
+                              "sides": np.zeros(0, np.int64)})
+        else:
+            t = recognize(rend.image, bends=True, px_per_m=rend.px_per_m).table
         keep = ~t["border"].to_numpy()
         area = t["area"].to_numpy(dtype=float)
-        for method, col in (("image", "junction_sides"), ("image_bends", "sides")):
+        for method, col in ((rundir.IMAGE, "junction_sides"), (rundir.IMAGE_BENDS, "sides")):
             ix = loop_indexes(t[col].to_numpy(), area, include=keep)
             rows.append({**base, "method": method, **index_columns(ix)})
         if loops_dir is not None:
-            write_csv(Path(loops_dir) / f"{path.stem}_image.csv", t)
+            write_csv(Path(loops_dir) / f"{stem}_{rundir.IMAGE}.csv", t)
     return rows
 
 
+def list_snapshots(run_dir):
+    """The snapshot files of a run, in order.
+
+    ``snapshots/index.csv`` is the list where the run has one (a listed file that is gone
+    is an error, not a gap); a folder of snapshots made by hand has only the files.
+
+    Returns
+    -------
+    list of Path
+    """
+    run = Path(run_dir)
+    folder = run / rundir.SNAPSHOTS_DIR
+    index = run / rundir.SNAPSHOT_INDEX
+    if index.is_file():
+        from ._tables import read_table
+
+        frame = read_table(index, required=("file",), numeric=(), what="snapshot index")
+        paths = [folder / str(name) for name in frame["file"]]
+        missing = [p.name for p in paths if not p.is_file()]
+        if missing:
+            more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+            raise InputError(f"lists {missing[0]}{more}, which is missing from "
+                             f"{folder}; the run is incomplete (restore the file or rerun "
+                             "the simulation)", index)
+        return paths
+    paths = sorted(folder.glob("*.npz"))
+    if not paths:
+        raise InputError(f"has no {rundir.SNAPSHOTS_DIR}/*.npz to analyse", run)
+    return paths
+
+
+def _source_stamp(path):
+    st = path.stat()
+    return {"file": path.name, "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def _cached_rows(run, path, params):
+    """The rows of a snapshot analysed before with the same parameters, or None."""
+    rows_file = rundir.rows_path(run, path.stem)
+    if not rows_file.is_file():
+        return None
+    try:
+        saved = json.loads(rows_file.read_text())
+    except (OSError, ValueError):
+        return None  # unreadable: analysed again
+    if saved.get("parameters") != params or saved.get("source") != _source_stamp(path):
+        return None
+    # NaN is written as null (JSON has none); no row value is legitimately null
+    return [{k: (np.nan if v is None else v) for k, v in row.items()}
+            for row in saved.get("rows", [])]
+
+
+def _analyse_task(run, path, params):
+    """One snapshot's analysis, its files written and its rows file last (worker side)."""
+    run, path = Path(run), Path(path)
+    try:
+        rows = analyse_snapshot(path, images=params["images"],
+                                px_per_diameter=params["px_per_diameter"],
+                                line_width=params["line_width"],
+                                loops_dir=run / rundir.LOOPS_DIR,
+                                images_dir=run / rundir.IMAGES_DIR if params["images"]
+                                else None, scalars=params.get("scalars", ()))
+    except InputError as exc:
+        return path.name, None, str(exc)
+    write_json(rundir.rows_path(run, path.stem), {"parameters": params,
+                                            "source": _source_stamp(path), "rows": rows})
+    return path.name, rows, None
+
+
+@dataclass
+class _Work:
+    run: Path
+    paths: list
+    params: dict
+    results: dict
+    failures: dict
+
+
+def _run_tasks(work, jobs, dask, progress):
+    from ._parallel import map_tasks
+
+    todo = [p for p in work.paths if p.name not in work.results]
+    bar = progress_bar(total=len(work.paths), desc="loops", unit="snapshot", enabled=progress)
+    bar.update(len(work.paths) - len(todo))
+
+    def collect(k, result):
+        name, rows, error = result
+        if error is None:
+            work.results[name] = rows
+        else:
+            work.failures[name] = error
+            progress_write(f"mesoloop: error: {error}")
+        bar.update(1)
+
+    try:
+        map_tasks(_analyse_task, [(str(work.run), str(p), work.params) for p in todo],
+                  collect, jobs=jobs, dask=dask)
+    finally:
+        bar.close()
+
+
 def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                progress=False):
+                progress=False, jobs=None, dask=None, scalars=(), provenance_extra=None):
     """Analyse every snapshot of a run and write ``RUN/indexes.csv``.
+
+    Parameters
+    ----------
+    run_dir : path
+    images : bool
+        Also render each snapshot and recognise its loops from the image.
+    px_per_diameter, line_width : float
+        Rendering scale and line width of the images.
+    progress : bool
+        A progress bar on stderr.
+    jobs : int, optional
+        Processes on this machine (default :func:`default_jobs`).
+    dask : str or distributed.Client, optional
+        Send the snapshots to this ``dask.distributed`` scheduler instead.
+    scalars : sequence of str
+        Further snapshot scalars for the table, after the macro columns (a series of the
+        user's frames adds ``step`` and ``time``).
+    provenance_extra : dict, optional
+        More to record in ``indexes.json`` (what the snapshots were made from).
 
     Returns
     -------
     pandas.DataFrame
         The indexes table (also written), sorted by snapshot then method.
+
+    Raises
+    ------
+    InputError
+        The run has no snapshots, or some failed: each is named (the others are analysed
+        and kept, so that a rerun does only those), and ``indexes.csv`` is not written.
     """
     run = Path(run_dir)
-    snaps = sorted((run / "snapshots").glob("*.npz"))
-    if not snaps:
-        raise InputError("has no snapshots/*.npz to analyse", run)
-    rows = []
-    it = snaps
-    if progress:
-        from tqdm import tqdm
-
-        it = tqdm(snaps, desc="loops", unit="snapshot")
-    for path in it:
-        rows.extend(analyse_snapshot(path, images=images, px_per_diameter=px_per_diameter,
-                                     line_width=line_width, loops_dir=run / "loops",
-                                     images_dir=run / "images" if images else None))
-    table = pd.DataFrame(rows)
-    first = ["snapshot", "method", *_MACRO]
-    table = table[first + [c for c in table.columns if c not in first]]
-    write_csv(run / "indexes.csv", table)
-    write_json(run / "indexes.json", {
-        "table": "indexes.csv", "methods": list(dict.fromkeys(table["method"])),
-        "n_snapshots": len(snaps),
-        **provenance(run=str(run), images=images, px_per_diameter=px_per_diameter,
-                     line_width=line_width)})
+    if not run.is_dir():
+        raise InputError("is not a run directory", run)
+    jobs = default_jobs() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise InputError(f"must be at least 1, got {jobs}", "jobs")
+    params = {"images": bool(images), "px_per_diameter": float(px_per_diameter),
+              "line_width": float(line_width)}
+    if scalars:
+        params["scalars"] = list(scalars)
+    with rundir.RunLock(run, "analyse"):
+        rundir.clean_parts(run)
+        paths = list_snapshots(run)
+        work = _Work(run, paths, params, {}, {})
+        for p in paths:
+            rows = _cached_rows(run, p, params)
+            if rows is not None:
+                work.results[p.name] = rows
+        _run_tasks(work, jobs, dask, progress)
+        if work.failures:
+            names = list(work.failures)
+            raise InputError(f"{len(names)} of {len(paths)} snapshots failed ("
+                             f"{'; '.join(work.failures[n] for n in names[:3])}"
+                             f"{'; ...' if len(names) > 3 else ''}); the others are analysed; "
+                             "indexes.csv is written once every snapshot is", run)
+        rows = [row for p in paths for row in work.results[p.name]]
+        table = pd.DataFrame(rows)
+        first = ["snapshot", "method", *_MACRO, *scalars]
+        table = table[first + [c for c in table.columns if c not in first]]
+        write_csv(run / rundir.INDEXES, table, durable=True)
+        write_json(run / rundir.INDEXES_META, {
+            "table": rundir.INDEXES, "methods": list(dict.fromkeys(table["method"])),
+            "n_snapshots": len(paths),
+            **provenance(run=str(run), images=images, px_per_diameter=px_per_diameter,
+                         line_width=line_width, **(provenance_extra or {}))})
     return table
 
 
@@ -158,15 +344,121 @@ def run_statistics(run_dir, *, method=None, max_axial_strain=0.02, n_components=
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
     run = Path(run_dir)
-    table_path = run / "indexes.csv"
-    if method is None:
-        present = set(pd.read_csv(table_path, usecols=["method"])["method"])
-        method = "image" if "image" in present else "graph_junctions"
-    data = select_rows(read_index_table(table_path, method=method),
-                       max_axial_strain=max_axial_strain + STRAIN_SLACK)
-    result = analyse_table(data, n_components=n_components,
-                           strain_scale=100.0 if strain_percent else 1.0)
-    write_analysis(result, run / "stats", table=str(table_path), method=method,
-                   max_axial_strain=max_axial_strain, components=n_components,
-                   strain_percent=strain_percent)
+    table_path = run / rundir.INDEXES
+    if not table_path.is_file():
+        raise InputError(f"has no {rundir.INDEXES}; analyse the run first (mesoloop analyse "
+                         f"{run})", run)
+    with rundir.RunLock(run, "stats"):
+        if method is None:
+            from ._tables import read_table
+
+            present = set(read_table(table_path, required=("method",), numeric=(),
+                                     what="table of indexes")["method"])
+            method = rundir.IMAGE if rundir.IMAGE in present else rundir.GRAPH_JUNCTIONS
+        data = select_rows(read_index_table(table_path, method=method),
+                           max_axial_strain=max_axial_strain + STRAIN_SLACK)
+        result = analyse_table(data, n_components=n_components,
+                               strain_scale=100.0 if strain_percent else 1.0)
+        write_analysis(result, run / rundir.STATS_DIR, table=str(table_path), method=method,
+                       max_axial_strain=max_axial_strain, components=n_components,
+                       strain_percent=strain_percent)
     return result
+
+
+@dataclass
+class StudyResult:
+    """What :func:`run_study` did.
+
+    Attributes
+    ----------
+    run_dir : Path
+    simulation : mesoloop.dem.BiaxialResult
+    indexes : pandas.DataFrame or None
+        ``None`` when the simulation did not finish (interrupted, ``max_steps``).
+    statistics : mesoloop.stats.Analysis or None
+    report : Path or None
+    """
+
+    run_dir: Path
+    simulation: object
+    indexes: object = None
+    statistics: object = None
+    report: Path = None
+
+
+def run_study(config=None, run_dir=None, *, resume=False, images=True, method=None,
+              progress=False, engine="builtin", jobs=None, dask=None, start_from=None,
+              max_steps=None, engine_options=None, echo=None):
+    """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
+
+    What ``mesoloop run`` does, stage by stage, on one run directory (held locked
+    throughout).
+
+    Parameters
+    ----------
+    config : DEMConfig, optional
+        Parameters of a new run (see :func:`mesoloop.config.resolve_config`); not with
+        ``resume``.
+    run_dir : path
+    resume : bool
+        Carry on with the simulation from its checkpoint, then analyse.
+    images : bool
+        Also recognise the loops from rendered images (the paper's technique).
+    method : str, optional
+        Indexes used by the statistics (default ``image``, else ``graph_junctions``).
+    progress : bool
+    engine : {"builtin", "lammps"}
+    jobs, dask
+        Parallelism of the analysis (:func:`analyse_run`).
+    start_from : path, optional
+        A packing to start the biaxial stage from (:func:`mesoloop.dem.run_biaxial`).
+    max_steps : int, optional
+        Stop the simulation (with a checkpoint) after this many steps in total.
+    engine_options : dict, optional
+    echo : callable, optional
+        Receives one line per finished stage.
+
+    Returns
+    -------
+    StudyResult
+
+    Raises
+    ------
+    InputError, mesoloop.dem.BlowUpError
+    """
+    from .dem import run_biaxial
+    from .report import write_report
+
+    echo = echo or (lambda line: None)
+    if run_dir is None:
+        raise InputError("a run directory is needed", "run_dir")
+    run = Path(run_dir)
+    sim = run_biaxial(config, run, resume=resume, progress=progress, engine=engine,
+                      start_from=start_from, max_steps=max_steps,
+                      engine_options=engine_options)
+    out = StudyResult(run, sim)
+    if sim.status != "finished":
+        return out
+    from .dem.interface import Engine
+
+    if engine != "builtin" and not _writes(engine, Engine):
+        return out  # an MPI rank other than 0: rank 0 does the rest
+    echo(f"simulation {sim.status}: {sim.steps} steps, {sim.wall_time:.1f} s")
+    with rundir.RunLock(run, "run"):
+        out.indexes = analyse_run(run, images=images, progress=progress, jobs=jobs, dask=dask)
+        echo(f"loops of {out.indexes['snapshot'].nunique()} snapshots: wrote "
+             f"{run / rundir.INDEXES}")
+        out.statistics = run_statistics(run, method=method)
+        p = out.statistics.pca
+        echo(f"statistics on {out.statistics.table.n_rows} rows: {p.n_components} "
+             f"components, {p.cumulative_pct[p.n_components - 1]:.2f} % of the variance")
+        out.report = write_report(run, method=method)
+        echo(f"wrote {out.report}")
+    return out
+
+
+def _writes(engine, base):
+    from .dem.biaxial import _engine_class
+
+    cls = _engine_class(engine)
+    return cls.writes_files() if issubclass(cls, base) else True

@@ -1,0 +1,85 @@
+"""Many independent tasks on this machine's cores or on a dask.distributed cluster.
+
+One mechanism for every stage that analyses many files (snapshots, images): processes of
+this machine (``jobs``) or the workers of a running ``dask.distributed`` scheduler
+(``dask``); no home-made distribution. Results come back to the caller in completion
+order with their task's index, so that the caller can keep the input order in what it
+writes (the outputs are then the same bytes whatever the parallelism).
+"""
+
+__all__ = ["map_tasks"]
+
+
+def map_tasks(func, tasks, collect, *, jobs=1, dask=None):
+    """Run ``func(*task)`` for every task and hand each result to ``collect(k, result)``.
+
+    Parameters
+    ----------
+    func : callable
+        A module-level function (it is pickled for other processes).
+    tasks : list of tuple
+        Its arguments, one tuple per task (picklable).
+    collect : callable
+        ``collect(k, result)`` is called in this process as each task ends, ``k`` the
+        task's index in ``tasks``.
+    jobs : int
+        Processes on this machine; 1 runs the tasks here, in order.
+    dask : str or distributed.Client, optional
+        The address of a ``dask.distributed`` scheduler (or a client): the tasks are
+        sent to its workers instead.
+
+    Notes
+    -----
+    Exceptions raised by ``func`` other than what it returns are bugs and propagate; on
+    an interruption the tasks not started are cancelled.
+    """
+    if dask is not None:
+        return _with_dask(func, tasks, collect, dask)
+    if jobs <= 1 or len(tasks) <= 1:
+        for k, task in enumerate(tasks):
+            collect(k, func(*task))
+        return None
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    # spawn: a forked child of a process whose numba threads already ran (the simulation
+    # before the analysis in 'mesoloop run') can hang; spawned workers start clean
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
+        futures = {pool.submit(func, *task): k for k, task in enumerate(tasks)}
+        try:
+            for fut in cf.as_completed(futures):
+                collect(futures[fut], fut.result())
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+    return None
+
+
+def _with_dask(func, tasks, collect, address):
+    from .errors import InputError
+
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError('needs dask.distributed: pip install "mesoloop[dask]"',
+                         "--dask") from None
+    own = not isinstance(address, Client)
+    try:
+        client = Client(address, timeout=10) if own else address
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"cannot reach the dask scheduler ({exc})", address) from None
+    try:
+        futures = [client.submit(func, *task, pure=False) for task in tasks]
+        index = {fut.key: k for k, fut in enumerate(futures)}
+        try:
+            for fut in as_completed(futures):
+                collect(index[fut.key], fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own:
+            client.close()
+    return None
