@@ -53,7 +53,7 @@ def test_many_images_with_bad_ones(tmp_path):
 
 
 def test_truth_and_compare(tmp_path):
-    from mesoloop.image.evaluate import synthetic_network
+    from mesoloop.testing import synthetic_network
     from mesoloop.network import render_network
 
     net = synthetic_network(8, 8, merge=0.4, bends=0.5, seed=5)
@@ -79,7 +79,7 @@ def test_rendered_images_carry_their_pixel_mapping(tmp_path):
     # description): areas come out in m^2 and --truth needs no render options, with the
     # same evaluation as when the options are given
     from mesoloop.image import read_image, recognize
-    from mesoloop.image.evaluate import synthetic_network
+    from mesoloop.testing import synthetic_network
     from mesoloop.network import render_network
 
     net = synthetic_network(6, 6, merge=0.3, bends=0.0, seed=2)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from mesoloop.image import recognize
-from mesoloop.image.evaluate import degrade, evaluate, synthetic_network
+from mesoloop.image.evaluate import evaluate
+from mesoloop.testing import degrade, synthetic_network
 from mesoloop.network import find_loops, render_network
 
 WIDTHS = [1.5, 3.0, 6.0]
