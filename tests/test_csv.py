@@ -42,3 +42,17 @@ def test_matches_format_spec(tmp_path):
     lines = (tmp_path / "f.csv").read_text().splitlines()[1:]
     for text, x in zip(lines, v):
         assert float(text) == float(f"{x:.9e}") or abs(float(text) - x) <= 5e-10 * abs(x)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.text(alphabet=st.sampled_from(list('ab,"\n\r x;')), max_size=8),
+                min_size=1, max_size=20))
+def test_text_that_needs_quoting_round_trips(tmp_path_factory, words):
+    # a text column with separators, quotes and line breaks, and such a column name
+    path = tmp_path_factory.mktemp("csv") / "q.csv"
+    write_columns(path, [('name, "quoted"', np.array(words, dtype=object)),
+                         ("k", np.arange(len(words)))])
+    back = pd.read_csv(path, keep_default_na=False, dtype=str)
+    assert list(back.columns) == ['name, "quoted"', "k"]
+    assert back['name, "quoted"'].tolist() == words
+    assert back["k"].tolist() == [str(k) for k in range(len(words))]

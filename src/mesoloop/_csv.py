@@ -4,8 +4,13 @@ pandas spends most of ``to_csv`` turning numbers into Python strings; here compi
 write ASCII straight into a byte buffer. Floats are written with 10 significant digits in
 scientific notation (relative error below 5e-10), integers exactly, booleans as
 ``True``/``False`` (as pandas writes them), string columns through a small vocabulary, and
-ragged integer lists (a loop's particle ids) space separated. The file is written
-atomically.
+ragged integer lists (a loop's particle ids) space separated. Text that holds the
+separator, a quote or a line break is quoted as RFC 4180 says (as pandas' minimal quoting
+does). The file is written atomically.
+
+Why not pandas' ``to_csv``: on the loop table of a 1,000,000-contact network it took 3.3 s
+of the ``mesoloop network`` command's time against 0.3 s here (measured when this writer
+was made; ``benchmarks/bench_network.py`` times the whole command).
 """
 
 import numpy as np
@@ -176,6 +181,13 @@ def _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, nrows, w
     return out[:pos]
 
 
+def _quote(text):
+    """A CSV field: quoted (quotes doubled) where it holds ``,``, ``"`` or a line break."""
+    if any(ch in text for ch in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
 def write_columns(path, columns):
     """Write a table as CSV (header row, no index) atomically.
 
@@ -216,10 +228,11 @@ def write_columns(path, columns):
             kinds[c] = 3
             uniq, codes = np.unique(values.astype(str), return_inverse=True)
             ints[c] = codes + (len(words) - 5)
-            words.extend(uniq.tolist())
+            words.extend(_quote(w) for w in uniq.tolist())
     encoded = [w.encode() for w in words]
     vocab = np.frombuffer(b"".join(encoded) or b" ", dtype=np.uint8)
     vocab_off = np.concatenate([[0], np.cumsum([len(w) for w in encoded])]).astype(np.int64)
     width = 24 * ncol + 16
     body = _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, n, width)
-    write_bytes(path, (",".join(names) + "\n").encode() + body.tobytes())
+    write_bytes(path, (",".join(_quote(str(n)) for n in names) + "\n").encode()
+                + body.tobytes())
