@@ -134,4 +134,8 @@ def test_datasim_without_normals_wrong_shift_breaks_euler(shared_dir):
     """Control: minimum-image branches with no offset do not give a planar torus graph."""
     net = read_rigidlibrary(shared_dir / "data/rigidlibrary/DataSim")
     plain = ContactNetwork(net.positions, net.radii, net.contacts, cell=net.cell)
-    assert not euler_check(plain, find_loops(plain))["holds"]
+    # such branches cross: refused, and with the crossings allowed Euler fails as before
+    with pytest.raises(InputError, match="cross"):
+        find_loops(plain)
+    loops = find_loops(plain, allow_crossings=True)
+    assert len(loops.crossings) > 0 and not euler_check(plain, loops)["holds"]

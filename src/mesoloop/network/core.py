@@ -6,6 +6,16 @@ from ..errors import InputError
 
 __all__ = ["ContactNetwork", "rattler_mask"]
 
+#: Largest coordinate magnitude accepted: differences of coordinates, their squares and the
+#: products in areas and orientation tests (up to about 8 x^2, summed over many branches)
+#: must stay far inside the float range (1.8e308).
+MAX_COORDINATE = 2.0**500
+#: Smallest radius accepted: its square (and a branch's) must not underflow (2.2e-308).
+MIN_LENGTH = 2.0**-500
+#: Centres closer than this fraction of the two radii are one particle given twice (a
+#: zero-length branch has no direction, so no angular order and no loops).
+COINCIDENT = 1e-6
+
 
 def _as_float_array(value, name, shape_tail, source):
     try:
@@ -52,7 +62,10 @@ class ContactNetwork:
     Notes
     -----
     Validation is strict: NaN coordinates, non-positive radii, a particle in contact with
-    itself, indices out of range and repeated contacts raise :class:`mesoloop.InputError`.
+    itself, indices out of range, repeated contacts, coordinates or radii whose squares
+    would leave the float range (magnitudes above :data:`MAX_COORDINATE`, radii below
+    :data:`MIN_LENGTH`) and touching particles whose centres coincide (closer than
+    :data:`COINCIDENT` times the sum of their radii) raise :class:`mesoloop.InputError`.
     """
 
     def __init__(self, positions, radii, contacts, *, normal_force=None, shear_force=None,
@@ -136,7 +149,9 @@ class ContactNetwork:
                 raise InputError("normals must be unit vectors", source)
             self.normals = nrm / np.where(norm > 0, norm, 1)[:, None]
 
+        self._check_magnitudes()
         self.branch_vectors = self._branch_vectors()
+        self._check_branch_lengths()
         self._rattler_mask = None
         #: Set by the readers: wall contacts left out, contacts merged from both directions.
         self.n_wall_contacts = 0
@@ -145,6 +160,43 @@ class ContactNetwork:
         self.meta = {}
 
     # -- geometry -------------------------------------------------------------------------
+    def _check_magnitudes(self):
+        """Refuse numbers whose squares the geometry cannot hold in a float."""
+        src = self.source
+        if self.n_particles:
+            big = np.abs(self.positions).max(axis=1)
+            k = int(np.argmax(big))
+            if big[k] > MAX_COORDINATE:
+                raise InputError(f"particle id {self.ids[k]} has a coordinate of magnitude "
+                                 f"{big[k]:.3g}, beyond {MAX_COORDINATE:.3g}, where squared "
+                                 "distances leave the float range (rescale the data)", src)
+            for name, bad in (("large", self.radii > MAX_COORDINATE),
+                              ("small", self.radii < MIN_LENGTH)):
+                if bad.any():
+                    k = int(np.flatnonzero(bad)[0])
+                    raise InputError(f"particle id {self.ids[k]} has radius "
+                                     f"{self.radii[k]:.3g}, too {name} for its square to be a "
+                                     "float (rescale the data)", src)
+        if self.cell is not None and (self.cell.max() > MAX_COORDINATE
+                                      or abs(self.shear_shift) > MAX_COORDINATE):
+            raise InputError(f"the periodic cell {self.cell.tolist()} (shift "
+                             f"{self.shear_shift:g}) is beyond {MAX_COORDINATE:.3g}, where "
+                             "squared distances leave the float range", src)
+
+    def _check_branch_lengths(self):
+        """Refuse contacts between coincident centres (a branch of no length)."""
+        if not self.n_contacts:
+            return
+        i, j = self.contacts[:, 0], self.contacts[:, 1]
+        length = np.hypot(self.branch_vectors[:, 0], self.branch_vectors[:, 1])
+        bad = np.flatnonzero(length <= COINCIDENT * (self.radii[i] + self.radii[j]))
+        if len(bad):
+            k = int(bad[0])
+            raise InputError(f"particles {self.ids[i[k]]} and {self.ids[j[k]]} are in contact "
+                             f"with centres {length[k]:.3g} apart (radii {self.radii[i[k]]:.3g} "
+                             f"and {self.radii[j[k]]:.3g}): coincident particles have no "
+                             "branch between them", self.source)
+
     def minimum_image(self, d):
         """Map separation vectors ``d`` (K, 2) to their (Lees-Edwards) minimum image."""
         d = np.array(d, dtype=np.float64, copy=True)

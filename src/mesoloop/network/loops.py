@@ -1,13 +1,13 @@
 """Exact contact loops: the bounded faces of the planar contact graph."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from ..errors import InputError
 from ..indexes import loop_types
-from . import _kernels
+from . import _kernels, planarity
 
 __all__ = ["Loops", "find_loops", "euler_check"]
 
@@ -49,6 +49,11 @@ class Loops:
         Outer boundaries (one per cluster that is not enclosed by another).
     n_noncontractible : int
         Periodic networks only: face walks that wrap around the cell (not loops).
+    crossings : ndarray of int, shape (K, 2)
+        Pairs of crossing branches as rows of the network's ``contacts`` (see
+        :func:`mesoloop.network.planarity.find_crossings`); empty unless
+        :func:`find_loops` was told to allow crossings and found some, in which case the
+        loops are those of the drawing, not of a packing.
     """
 
     sides: np.ndarray
@@ -63,6 +68,7 @@ class Loops:
     ids: np.ndarray
     n_outer: int = 0
     n_noncontractible: int = 0
+    crossings: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
 
     def __len__(self):
         return len(self.sides)
@@ -124,7 +130,7 @@ def _join_ids(flat_ids, offsets):
     return joined.split("\n")[:-1]
 
 
-def find_loops(network):
+def find_loops(network, allow_crossings=False):
     """The contact loops of ``network``: the bounded faces of its planar contact graph.
 
     Rattlers and dangling branches are pruned first (they bound no loop). Around each
@@ -137,15 +143,28 @@ def find_loops(network):
     Parameters
     ----------
     network : ContactNetwork
+    allow_crossings : bool
+        What to do with a network whose branches cross (not planar as drawn: the faces are
+        then not the loops of a packing). False (default): refuse it. True: trace the faces
+        anyway and list the crossing pairs in :attr:`Loops.crossings`.
 
     Returns
     -------
     Loops
 
+    Raises
+    ------
+    InputError
+        Two branches cross (one sentence naming the first pair by particle ids and the
+        number of pairs), unless ``allow_crossings``.
+
     Notes
     -----
-    The graph must be planar as embedded (no two branches crossing), which holds for disks
-    that do not overlap by more than their radii. :func:`euler_check` tests it.
+    The graph must be planar as drawn (no two branches with a common point other than a
+    shared particle), which holds for disks that do not overlap by more than their radii.
+    The traced faces certify it at little cost for a valid network; otherwise every
+    crossing is found by :func:`mesoloop.network.planarity.find_crossings`.
+    :func:`euler_check` tests the count of loops.
     """
     mask = network.backbone_contacts
     if len(mask) >= 2**30:
@@ -163,6 +182,10 @@ def find_loops(network):
         # A walk around a disc closes up to rounding of the data (normals are often
         # printed with 6 digits); one that wraps the torus is off by a cell length.
         contractible = closure <= 0.25 * float(network.cell.min())
+    crossings = planarity.crossings_of_faces(network, mask, edges, fstart, fvert, fxy, area,
+                                             perim, contractible)
+    if len(crossings) and not allow_crossings:
+        raise InputError(planarity.crossing_message(network, crossings), network.source)
     bounded = contractible & (area > 0)
     outer = contractible & (area <= 0)
     area = area.copy()
@@ -190,6 +213,7 @@ def find_loops(network):
         ids=network.ids,
         n_outer=int(outer.sum() - holes.sum()),
         n_noncontractible=int((~contractible).sum()),
+        crossings=crossings,
     )
 
 

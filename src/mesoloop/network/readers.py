@@ -11,64 +11,20 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
+from .._tables import check_text, key_float, parse_table, read_key_values, read_table
 from ..errors import InputError
 from .core import ContactNetwork
 
-__all__ = ["read_csv_network", "read_lammps_dump", "read_rigidlibrary", "read_snapshot",
-           "read_network"]
+__all__ = ["read_csv_network", "read_lammps_dump", "read_network", "read_rigidlibrary",
+           "read_snapshot"]
 
 
 # -- shared helpers -----------------------------------------------------------------------
 
-def _read_table(path, **kwargs):
-    """pandas.read_csv with every failure turned into one InputError naming the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", path)
-    if path.stat().st_size == 0:
-        raise InputError("the file is empty", path)
-    with open(path, "rb") as fh:
-        head = fh.read(4096)
-    if b"\x00" in head:
-        raise InputError("is not a text table (binary content)", path)
-    try:
-        frame = pd.read_csv(path, **kwargs)
-    except pd.errors.EmptyDataError:
-        raise InputError("the file is empty", path) from None
-    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"is not a readable table ({str(exc).splitlines()[0]})",
-                         path) from None
-    if len(frame) == 0:
-        raise InputError("has a header but no rows", path)
-    return frame
-
-
-def _numeric(frame, column, path, integer=False):
-    """Column as float (or int) array; NaN or text -> InputError naming column and row."""
-    raw = frame[column]
-    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=np.float64)
-    bad = ~np.isfinite(values)
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"column '{column}' has a missing or non-numeric value "
-                         f"({raw.iloc[k]!r}) in data row {k + 1}", path)
-    if integer:
-        if np.any(values != np.round(values)):
-            k = int(np.flatnonzero(values != np.round(values))[0])
-            raise InputError(f"column '{column}' must hold integer ids, found {values[k]} "
-                             f"in data row {k + 1}", path)
-        return values.astype(np.int64)
-    return values
-
-
-def _require(frame, columns, path):
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        raise InputError(f"missing column{'s' if len(missing) > 1 else ''} "
-                         f"{', '.join(repr(c) for c in missing)} (found: "
-                         f"{', '.join(map(str, frame.columns))})", path)
+def _read_table(path, what, **kwargs):
+    """:func:`mesoloop._tables.read_table`: the one safe reader of text tables."""
+    return read_table(path, what=what, **kwargs)
 
 
 def _ids_to_index(ids, source):
@@ -81,13 +37,16 @@ def _ids_to_index(ids, source):
     return sid, order
 
 
-def _merge_contacts(i_ids, j_ids, pid, source, contacts_source, forces=()):
+def _merge_contacts(i_ids, j_ids, pid, source, contacts_source, forces=(), rows=None):
     """Map contact ids to indices, drop wall contacts, merge the two directions.
 
     Returns ``(pairs (M, 2) index, [force arrays], n_wall, n_merged)``. A contact to a
     negative id is a wall contact; to any other id that is not a particle, an error.
+    ``rows`` gives each contact's data row in its file (default 1, 2, ...), for the
+    messages, where the contacts are a selection of the file's rows (one frame).
     """
     sid, order = _ids_to_index(pid, source)
+    row = (lambda k: k + 1) if rows is None else (lambda k: int(rows[k]))
 
     def lookup(q):
         k = np.searchsorted(sid, q)
@@ -101,9 +60,9 @@ def _merge_contacts(i_ids, j_ids, pid, source, contacts_source, forces=()):
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
         q = i_ids[k] if not fi[k] else j_ids[k]
-        raise InputError(f"contact in data row {k + 1} refers to particle id {q}, which is "
-                         "not among the particles (walls must have negative ids)",
-                         contacts_source)
+        raise InputError(f"contact in data row {row(k)} refers to particle id {q}, which is "
+                         f"not among the particles of {source} (walls must have negative "
+                         "ids)", contacts_source)
     unknown = ~(fi & fj)  # only negative ids are left: walls
     wall = unknown
     keep = ~unknown
@@ -112,7 +71,7 @@ def _merge_contacts(i_ids, j_ids, pid, source, contacts_source, forces=()):
     selfc = np.flatnonzero(ii == jj)
     if len(selfc):
         k = int(np.flatnonzero(keep)[selfc[0]])
-        raise InputError(f"contact in data row {k + 1}: particle {i_ids[k]} is in contact "
+        raise InputError(f"contact in data row {row(k)}: particle {i_ids[k]} is in contact "
                          "with itself", contacts_source)
     lo = np.minimum(ii, jj)
     hi = np.maximum(ii, jj)
@@ -154,23 +113,24 @@ def read_csv_network(particles, contacts, *, cell=None, shear_shift=0.0):
     ContactNetwork
         With extra attributes ``n_wall_contacts`` and ``n_merged_contacts``.
     """
-    pf = _read_table(particles)
-    _require(pf, ["id", "x", "y", "radius"], particles)
-    pid = _numeric(pf, "id", particles, integer=True)
-    pos = np.column_stack([_numeric(pf, "x", particles), _numeric(pf, "y", particles)])
-    rad = _numeric(pf, "radius", particles)
+    pf = _read_table(particles, "table", required=("id", "x", "y", "radius"),
+                     integer=("id",), numeric=("x", "y", "radius"))
+    pid = pf["id"].to_numpy()
+    pos = pf[["x", "y"]].to_numpy()
+    rad = pf["radius"].to_numpy()
     if rad.min() <= 0:
         k = int(np.argmin(rad))
         raise InputError(f"particle id {pid[k]} has radius {rad[k]:g}; radii must be > 0",
                          particles)
     _ids_to_index(pid, particles)
 
-    cf = _read_table(contacts)
-    _require(cf, ["i", "j"], contacts)
-    ci = _numeric(cf, "i", contacts, integer=True)
-    cj = _numeric(cf, "j", contacts, integer=True)
-    names = [c for c in ("normal_force", "shear_force") if c in cf.columns]
-    forces = [_numeric(cf, c, contacts) for c in names]
+    names = ["normal_force", "shear_force"]
+    cf = _read_table(contacts, "table", required=("i", "j"), integer=("i", "j"),
+                     numeric=names)
+    ci = cf["i"].to_numpy()
+    cj = cf["j"].to_numpy()
+    names = [c for c in names if c in cf.columns]
+    forces = [cf[c].to_numpy() for c in names]
     pairs, forces, n_wall, n_merged = _merge_contacts(ci, cj, pid, particles, contacts, forces)
     kw = dict(zip(names, forces))
     net = ContactNetwork(pos, rad, pairs, ids=pid, cell=cell, shear_shift=shear_shift,
@@ -180,62 +140,206 @@ def read_csv_network(particles, contacts, *, cell=None, shear_shift=0.0):
 
 # -- LAMMPS text dumps --------------------------------------------------------------------
 
-def _lammps_frames(path):
-    """Split a LAMMPS text dump into frames: list of dicts of ITEM sections (line lists)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", path)
-    data = path.read_bytes()
-    if not data.strip():
-        raise InputError("the file is empty", path)
-    if b"\x00" in data[:4096]:
-        raise InputError("is not a LAMMPS text dump (binary content)", path)
+def _dump_value(items, k, key, path, kind):
+    """The value line after ``ITEM: key`` at ``items[k - 1]``, parsed by ``kind``."""
+    if k >= len(items) or items[k][1].startswith("ITEM:"):
+        raise InputError(f"'ITEM: {key}' on line {items[k - 1][0]} is not followed by its "
+                         "value", path)
+    no, line = items[k]
     try:
-        text = data.decode()
-    except UnicodeDecodeError:
-        raise InputError("is not a LAMMPS text dump (not text)", path) from None
-    if not text.lstrip().startswith("ITEM:"):
+        value = kind(line.strip())
+    except ValueError:
+        raise InputError(f"line {no}: the value of 'ITEM: {key}' is {line.strip()!r}, not "
+                         f"{'an integer' if kind is int else 'a number'}", path) from None
+    if kind is int and value < 0:
+        raise InputError(f"line {no}: 'ITEM: {key}' is {value}, it cannot be negative", path)
+    return value
+
+
+def _frame_name(fr):
+    return f"frame {fr['index'] + 1} (timestep {fr['timestep']})"
+
+
+def _lammps_frames(path, rows_item):
+    """Check the structure of every frame of a LAMMPS text dump and index its sections.
+
+    Parameters
+    ----------
+    path : path
+    rows_item : {"ATOMS", "ENTRIES"}
+        The section that holds the rows (atom dump or local dump).
+
+    Returns
+    -------
+    items : list of (int, str)
+        The non-blank lines with their line numbers.
+    frames : list of dict
+        Per frame: ``index, timestep, time`` (or None), ``n`` (the count its
+        ``NUMBER OF`` line gives), ``box_key, box`` (the ``BOX BOUNDS`` line and its value
+        lines), ``key`` (the rows section's line) and ``rows`` (its slice of ``items``).
+
+    Raises
+    ------
+    InputError
+        One sentence for the first fault: not a text file (see
+        :func:`mesoloop._tables.check_text`), a frame that does not begin with
+        ``ITEM: TIMESTEP``, sections out of order or missing, a value that is not a number,
+        or a rows section with fewer or more rows than its ``NUMBER OF`` line says (a dump
+        cut at a line boundary).
+    """
+    path = check_text(path, "LAMMPS text dump")
+    text = path.read_text(encoding="utf-8")
+    items = [(no, ln.rstrip("\r")) for no, ln in enumerate(text.split("\n"), 1)
+             if ln.strip()]
+    if not items[0][1].startswith("ITEM:"):
         raise InputError("is not a LAMMPS text dump (it must start with 'ITEM:')", path)
-    frames, cur, key = [], None, None
-    for line in text.splitlines():
-        if line.startswith("ITEM:"):
-            key = line[5:].strip()
-            if key.startswith("TIMESTEP"):
-                cur = {}
-                frames.append(cur)
-            cur.setdefault(key, [])
-        elif line.strip():
-            cur[key].append(line)
-    return frames
+    other = "ENTRIES" if rows_item == "ATOMS" else "ATOMS"
+    frames, cur, k = [], None, 0
+    pending_time = None  # an 'ITEM: TIME' before its frame's TIMESTEP, as LAMMPS writes it
+    while k < len(items):
+        no, line = items[k]
+        if not line.startswith("ITEM:"):
+            where = f" after the rows of {_frame_name(cur)}" if cur and "rows" in cur else ""
+            count = f" (its 'NUMBER OF' line says {cur['n']})" if where else ""
+            raise InputError(f"line {no} is not an 'ITEM:' line where one is expected"
+                             f"{where}{count}", path)
+        key = line[5:].strip()
+        k += 1
+        if key == "TIMESTEP":
+            cur = {"index": len(frames), "timestep": _dump_value(items, k, key, path, int),
+                   "time": pending_time, "line": no}
+            if pending_time is not None:
+                cur["seen"] = {"TIME"}
+            pending_time = None
+            frames.append(cur)
+            k += 1
+            continue
+        if key == "TIME" and (cur is None or "rows" in cur):
+            # dump_modify time yes: LAMMPS writes the time before the frame's TIMESTEP
+            if pending_time is not None:
+                raise InputError(f"line {no} is a second 'ITEM: TIME' before an 'ITEM: "
+                                 "TIMESTEP'", path)
+            pending_time = _dump_value(items, k, key, path, float)
+            k += 1
+            continue
+        if key == "UNITS":  # dump_modify units yes: one line, before or in a frame
+            _dump_value(items, k, key, path, str)
+            k += 1
+            continue
+        if cur is None:
+            raise InputError(f"the dump must begin with 'ITEM: TIMESTEP', but line {no} is "
+                             f"'ITEM: {key}'", path)
+        head = " ".join(key.split()[:3 if key.startswith("NUMBER OF") else 1])
+        if head in cur.setdefault("seen", set()):
+            # a frame whose 'ITEM: TIMESTEP' line is damaged would otherwise be read as
+            # part of the frame before it
+            raise InputError(f"{_frame_name(cur)} has a second 'ITEM: {head}' section on line "
+                             f"{no} (is an 'ITEM: TIMESTEP' line missing or damaged?)", path)
+        cur["seen"].add(head)
+        if key == "TIME":  # dump_modify time yes
+            cur["time"] = _dump_value(items, k, key, path, float)
+            k += 1
+        elif key.startswith("NUMBER OF"):
+            cur["n"] = _dump_value(items, k, key, path, int)
+            cur["n_key"] = key
+            k += 1
+        elif key.startswith("BOX BOUNDS"):
+            stop = k
+            while stop < len(items) and stop - k < 3 and not items[stop][1].startswith("ITEM:"):
+                stop += 1
+            if stop - k < 2:
+                raise InputError(f"{_frame_name(cur)}: 'ITEM: BOX BOUNDS' on line {no} is "
+                                 "not followed by its bounds", path)
+            cur["box_key"], cur["box"] = key, [ln for _, ln in items[k:stop]]
+            k = stop
+        elif key.split()[:1] == [rows_item]:
+            if "n" not in cur:
+                raise InputError(f"{_frame_name(cur)}: 'ITEM: {rows_item}' on line {no} comes "
+                                 "before its 'ITEM: NUMBER OF ...' line", path)
+            stop = k + cur["n"]
+            for q in range(k, min(stop, len(items))):
+                if items[q][1].startswith("ITEM:"):
+                    stop = q
+                    break
+            got = min(stop, len(items)) - k
+            if got < cur["n"]:
+                end = "the file ends" if k + got >= len(items) else \
+                    f"line {items[k + got][0]} is an 'ITEM:' line"
+                raise InputError(f"{_frame_name(cur)}: '{cur['n_key']}' is {cur['n']} but "
+                                 f"only {got} rows follow 'ITEM: {rows_item}' ({end}; the "
+                                 "dump looks cut off or damaged)", path)
+            cur["key"], cur["rows"], cur["rows_line"] = key, (k, stop), no
+            k = stop
+        elif key.split()[:1] == [other]:
+            kind = "an atom" if other == "ATOMS" else "a local"
+            raise InputError(f"line {no} is 'ITEM: {key}': this is {kind} dump, where "
+                             f"'ITEM: {rows_item}' is needed", path)
+        else:
+            # another section of a newer LAMMPS: its lines run to the next ITEM line
+            while k < len(items) and not items[k][1].startswith("ITEM:"):
+                k += 1
+    if pending_time is not None:
+        raise InputError("the dump ends with an 'ITEM: TIME' that no frame follows (the dump "
+                         "looks cut off)", path)
+    for fr in frames:
+        for need, what in (("n", "'ITEM: NUMBER OF ...'"), ("box", "'ITEM: BOX BOUNDS'"),
+                           ("rows", f"'ITEM: {rows_item}'")):
+            if need not in fr:
+                raise InputError(f"{_frame_name(fr)} has no {what} section (the dump looks "
+                                 "cut off)", path)
+    return items, frames
 
 
-def _lammps_frame(path, frame):
-    """Frame number ``frame`` (Python indexing) of the dump at ``path``."""
-    frames = _lammps_frames(path)
+def _lammps_frame(path, frame, rows_item):
+    """``(items, frame dict)`` of frame number ``frame`` (Python indexing) of the dump."""
+    items, frames = _lammps_frames(path, rows_item)
     try:
-        return frames[frame]
-    except IndexError:
+        return items, frames[frame]
+    except (IndexError, TypeError):
         raise InputError(f"has {len(frames)} frames; frame {frame} does not exist",
                          path) from None
 
 
-def _lammps_section(frame, prefix, path):
-    for key, lines in frame.items():
-        if key.startswith(prefix):
-            return key, lines
-    raise InputError(f"the frame has no 'ITEM: {prefix}' section", path)
-
-
-def _lammps_table(key, lines, prefix, path):
-    columns = key[len(prefix):].split()
+def _lammps_rows(items, fr, path, integer=(), numeric=()):
+    """The rows section of frame ``fr`` as a DataFrame named by its ITEM line's columns."""
+    columns = fr["key"].split()[1:]
+    if len(set(columns)) != len(columns):
+        raise InputError(f"{_frame_name(fr)}: the columns of line {fr['rows_line']} repeat a "
+                         "name", path)
+    a, b = fr["rows"]
+    text = "\n".join(ln for _, ln in items[a:b]) + "\n"
+    first = items[a][0] if b > a else 0
     try:
-        values = np.array([ln.split() for ln in lines], dtype=np.float64)
+        table = parse_table(text, path, header=False, sep=None, names=columns,
+                            integer=[c for c in integer if c in columns],
+                            numeric=[c for c in numeric if c in columns])
+    except InputError as exc:
+        raise InputError(f"{_frame_name(fr)} (rows from line {first}): {exc.reason}",
+                         path) from None
+    if len(table) and table.shape[1] != len(columns):
+        raise InputError(f"{_frame_name(fr)}: the rows have {table.shape[1]} fields but "
+                         f"line {fr['rows_line']} names {len(columns)} columns", path)
+    if len(table) and table.isna().to_numpy().any():
+        r = int(np.flatnonzero(table.isna().to_numpy().any(axis=1))[0])
+        raise InputError(f"{_frame_name(fr)}: line {items[a + r][0]} has fewer than "
+                         f"{len(columns)} fields", path)
+    return columns, table
+
+
+def _box(fr, path):
+    flags = fr["box_key"][len("BOX BOUNDS"):].split()
+    if flags[:3] == ["xy", "xz", "yz"]:
+        raise InputError(f"{_frame_name(fr)}: the box is triclinic, which is not supported",
+                         path)
+    try:
+        bounds = np.array([ln.split()[:2] for ln in fr["box"][:2]], dtype=np.float64)
     except ValueError:
-        raise InputError(f"'ITEM: {prefix}' rows are not all numeric with "
-                         f"{len(columns)} columns", path) from None
-    if values.ndim != 2 or values.shape[1] != len(columns):
-        raise InputError(f"'ITEM: {prefix}' rows do not have {len(columns)} columns", path)
-    return columns, values
+        bounds = np.zeros((0, 2))
+    if bounds.shape != (2, 2) or not np.all(np.isfinite(bounds)) or \
+            np.any(bounds[:, 1] <= bounds[:, 0]):
+        raise InputError(f"{_frame_name(fr)}: the BOX BOUNDS lines are not two finite "
+                         "numbers 'lo hi' with lo < hi", path)
+    return flags, bounds
 
 
 def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
@@ -247,12 +351,14 @@ def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
     atoms : path
         ``dump atom/custom`` text with columns ``id``, ``x y`` (or ``xu yu``, or scaled
         ``xs ys``) and ``radius`` (or ``diameter``). A box with ``pp`` in x and y is a
-        periodic cell.
+        periodic cell. Frames may carry ``ITEM: TIME`` (``dump_modify time yes``) and
+        ``ITEM: UNITS`` (before or after the frame's ``ITEM: TIMESTEP``).
     contacts : path, optional
         ``dump local`` text of ``compute property/local patom1 patom2`` (optionally with
         ``compute pair/local`` columns). Without it the network has no contacts.
     frame : int
-        Which frame (timestep) of each file to read; default the last.
+        Which frame (timestep) of each file to read; default the last. Both files' frames
+        must have the same timestep.
     pair_columns : (str, str), optional
         Names of the two atom-id columns in the local dump; default the first two columns
         that are not ``index``.
@@ -262,41 +368,41 @@ def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
     Returns
     -------
     ContactNetwork
+        With ``meta`` holding the frame's ``timestep`` and, where given, ``time``.
+
+    Notes
+    -----
+    Every frame of both files is checked (a dump cut off in its last frame is refused,
+    naming the frame and the counts); ids are read as exact integers, so an id written as
+    a float (``1.23457e+06``, as ``%g`` prints it) is refused rather than guessed.
     """
-    fr = _lammps_frame(atoms, frame)
-    _, box = _lammps_section(fr, "BOX BOUNDS", atoms)
-    key, lines = _lammps_section(fr, "ATOMS", atoms)
-    cols, vals = _lammps_table(key, lines, "ATOMS", atoms)
-    bkey = next(k for k in fr if k.startswith("BOX BOUNDS"))
-    try:
-        bounds = np.array([ln.split()[:2] for ln in box[:2]], dtype=np.float64)
-    except ValueError:
-        raise InputError("BOX BOUNDS lines are not numeric", atoms) from None
+    items, fr = _lammps_frame(atoms, frame, "ATOMS")
+    flags, bounds = _box(fr, atoms)
+    coords = ("x", "y", "xu", "yu", "xs", "ys", "radius", "diameter")
+    cols, tab = _lammps_rows(items, fr, atoms, integer=("id",), numeric=coords)
     if "id" not in cols:
-        raise InputError("the ATOMS section has no 'id' column", atoms)
+        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'id' column", atoms)
     for xs, ys, scaled in (("x", "y", False), ("xu", "yu", False), ("xs", "ys", True)):
         if xs in cols and ys in cols:
-            pos = vals[:, [cols.index(xs), cols.index(ys)]]
+            pos = tab[[xs, ys]].to_numpy(dtype=np.float64)
             if scaled:
                 pos = bounds[:, 0] + pos * (bounds[:, 1] - bounds[:, 0])
             break
     else:
-        raise InputError("the ATOMS section has no x y (or xu yu, xs ys) columns", atoms)
+        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no x y (or xu yu, xs ys) "
+                         "columns", atoms)
     if "radius" in cols:
-        rad = vals[:, cols.index("radius")]
+        rad = tab["radius"].to_numpy(dtype=np.float64)
     elif "diameter" in cols:
-        rad = 0.5 * vals[:, cols.index("diameter")]
+        rad = 0.5 * tab["diameter"].to_numpy(dtype=np.float64)
     else:
-        raise InputError("the ATOMS section has no 'radius' or 'diameter' column", atoms)
-    pid = vals[:, cols.index("id")].astype(np.int64)
-    if not np.all(np.isfinite(pos)):
-        k = int(np.flatnonzero(~np.isfinite(pos).all(axis=1))[0])
-        raise InputError(f"atom id {pid[k]} has a NaN coordinate", atoms)
-    if rad.min() <= 0:
+        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'radius' or "
+                         "'diameter' column", atoms)
+    pid = tab["id"].to_numpy(dtype=np.int64)
+    if len(pid) and rad.min() <= 0:
         k = int(np.argmin(rad))
         raise InputError(f"atom id {pid[k]} has radius {rad[k]:g}; radii must be > 0", atoms)
     _ids_to_index(pid, atoms)
-    flags = bkey[len("BOX BOUNDS"):].split()
     cell = None
     if len(flags) >= 2 and flags[0] == "pp" and flags[1] == "pp":
         cell = bounds[:, 1] - bounds[:, 0]
@@ -304,13 +410,11 @@ def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
     pairs = np.zeros((0, 2), dtype=np.int64)
     forces, n_wall, n_merged = [], 0, 0
     if contacts is not None:
-        cfr = _lammps_frame(contacts, frame)
-        ckey, clines = _lammps_section(cfr, "ENTRIES", contacts)
-        ccols = ckey[len("ENTRIES"):].split()
-        if clines:
-            ccols, cvals = _lammps_table(ckey, clines, "ENTRIES", contacts)
-        else:
-            cvals = np.zeros((0, len(ccols)))
+        citems, cfr = _lammps_frame(contacts, frame, "ENTRIES")
+        if cfr["timestep"] != fr["timestep"]:
+            raise InputError(f"{_frame_name(cfr)} does not match the atoms' "
+                             f"{_frame_name(fr)} of {atoms}", contacts)
+        ccols = cfr["key"].split()[1:]
         if pair_columns is None:
             names = [c for c in ccols if c != "index"][:2]
         else:
@@ -318,71 +422,71 @@ def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
         if len(names) < 2 or any(c not in ccols for c in names):
             raise InputError(f"local dump has no atom-id columns {names} "
                              f"(columns: {' '.join(ccols)})", contacts)
-        ci = cvals[:, ccols.index(names[0])].astype(np.int64)
-        cj = cvals[:, ccols.index(names[1])].astype(np.int64)
+        if force_column is not None and force_column not in ccols:
+            raise InputError(f"local dump has no column {force_column!r}", contacts)
+        ccols, ctab = _lammps_rows(citems, cfr, contacts, integer=names,
+                                   numeric=[force_column] if force_column else [])
+        if len(ctab):
+            ci = ctab[names[0]].to_numpy(dtype=np.int64)
+            cj = ctab[names[1]].to_numpy(dtype=np.int64)
+        else:
+            ci = cj = np.zeros(0, dtype=np.int64)
         fl = []
         if force_column is not None:
-            if force_column not in ccols:
-                raise InputError(f"local dump has no column {force_column!r}", contacts)
-            fl = [cvals[:, ccols.index(force_column)]]
+            fl = [ctab[force_column].to_numpy(dtype=np.float64) if len(ctab) else np.zeros(0)]
         pairs, forces, n_wall, n_merged = _merge_contacts(ci, cj, pid, atoms, contacts, fl)
     kw = {"normal_force": forces[0]} if forces else {}
     net = ContactNetwork(pos, rad, pairs, ids=pid, cell=cell, source=str(atoms), **kw)
-    return _finish(net, n_wall, n_merged)
+    net = _finish(net, n_wall, n_merged)
+    net.meta = {"timestep": fr["timestep"]}
+    if fr["time"] is not None:
+        net.meta["time"] = fr["time"]
+    return net
 
 
 # -- RigidLibrary -------------------------------------------------------------------------
 
-def _params_csv(path):
-    out = {}
-    for line in Path(path).read_text().splitlines():
-        parts = [p.strip() for p in line.split(",")]
-        if len(parts) >= 2 and parts[0]:
-            out[parts[0]] = parts[1]
-    return out
-
-
 def _read_prajima(folder):
     ppath = folder / "particle_positions.txt"
     apath = folder / "Adjacency_list.txt"
-    pf = _read_table(ppath, header=None)
-    if pf.shape[1] < 5:
-        raise InputError("needs columns frame, id, x, y, radius", ppath)
-    pf.columns = ["frame", "id", "x", "y", "radius", "boundary"][: pf.shape[1]] + \
-        [f"extra{k}" for k in range(max(0, pf.shape[1] - 6))]
-    af = _read_table(apath, header=None)
-    if af.shape[1] < 5:
-        raise InputError("needs columns frame, i, j, tangential force, normal force", apath)
-    af.columns = ["frame", "i", "j", "shear_force", "normal_force"] + \
-        [f"extra{k}" for k in range(af.shape[1] - 5)]
-    frame = _numeric(pf, "frame", ppath, integer=True)
-    last = frame.max()
-    pf = pf[frame == last]
-    af = af[_numeric(af, "frame", apath, integer=True) == last]
+    # every row of the file is converted, so that a bad value is named by its file row
+    pf = _read_table(ppath, "RigidLibrary positions file", header=False,
+                     names=("frame", "id", "x", "y", "radius", "boundary"),
+                     required=("frame", "id", "x", "y", "radius"), integer=("frame", "id"),
+                     numeric=("x", "y", "radius"))
+    af = _read_table(apath, "RigidLibrary adjacency file", header=False,
+                     names=("frame", "i", "j", "shear_force", "normal_force"),
+                     required=("frame", "i", "j", "shear_force", "normal_force"),
+                     integer=("frame", "i", "j"), numeric=("shear_force", "normal_force"))
+    last = pf["frame"].max()
+    pf = pf[pf["frame"].to_numpy() == last]
+    arow = np.flatnonzero(af["frame"].to_numpy() == last) + 1
+    af = af.iloc[arow - 1]
     scale = 1.0
     params = folder / "params.csv"
     if params.is_file():
-        scale = float(_params_csv(params).get("pixel_convert", 1.0))
-    pid = _numeric(pf, "id", ppath, integer=True)
-    pos = np.column_stack([_numeric(pf, "x", ppath), _numeric(pf, "y", ppath)]) * scale
-    rad = _numeric(pf, "radius", ppath) * scale
-    ci = _numeric(af, "i", apath, integer=True)
-    cj = _numeric(af, "j", apath, integer=True)
-    fn = _numeric(af, "normal_force", apath)
-    ft = _numeric(af, "shear_force", apath)
-    pairs, (fn, ft), n_wall, n_merged = _merge_contacts(ci, cj, pid, ppath, apath, [fn, ft])
+        scale = key_float(read_key_values(params, ","), "pixel_convert", params,
+                          default=1.0, positive=True)
+    pid = pf["id"].to_numpy(dtype=np.int64)
+    pos = pf[["x", "y"]].to_numpy(dtype=np.float64) * scale
+    rad = pf["radius"].to_numpy(dtype=np.float64) * scale
+    ci = af["i"].to_numpy(dtype=np.int64)
+    cj = af["j"].to_numpy(dtype=np.int64)
+    fn = af["normal_force"].to_numpy(dtype=np.float64)
+    ft = af["shear_force"].to_numpy(dtype=np.float64)
+    pairs, (fn, ft), n_wall, n_merged = _merge_contacts(ci, cj, pid, ppath, apath, [fn, ft],
+                                                        rows=arow)
     net = ContactNetwork(pos, rad, pairs, ids=pid, normal_force=fn, shear_force=ft,
                          source=str(ppath))
     return _finish(net, n_wall, n_merged)
 
 
 def _parameters_dat(path):
-    out = {}
-    for line in Path(path).read_text().splitlines():
+    """``Parameters_final.dat``: ``key value`` lines (and a bare ``outdir...`` line)."""
+    out = read_key_values(path, None, "RigidLibrary parameter file")
+    for line in path.read_text(encoding="utf-8").splitlines():
         parts = line.split()
-        if len(parts) >= 2:
-            out[parts[0]] = parts[1]
-        elif len(parts) == 1 and re.match(r"^outdir", parts[0]):
+        if len(parts) == 1 and re.match(r"^outdir", parts[0]):
             out["outdir"] = parts[0][6:]
     return out
 
@@ -413,21 +517,23 @@ def _read_datasim(folder):
         raise InputError("has no PosVel*.dat and Contact*.dat files", folder)
     ppath, cpath = posf[-1], conf[-1]
     params = _parameters_dat(parf) if parf.is_file() else {}
-    pf = _read_table(ppath, header=None, sep=r"\s+")
-    cf = _read_table(cpath, header=None, sep=r"\s+")
+    pf = _read_table(ppath, "RigidLibrary positions file", header=False, sep=None,
+                     numeric=(0, 1), integer=(6,))
+    cf = _read_table(cpath, "RigidLibrary contacts file", header=False, sep=None,
+                     integer=(0, 1), numeric=(2, 3, 5, 6))
     if pf.shape[1] < 2:
         raise InputError("needs at least columns x, y", ppath)
     if cf.shape[1] < 6:
         raise InputError("needs columns i, j, nx, ny, sliding flag, normal force", cpath)
     n = len(pf)
-    pos = np.column_stack([_numeric(pf, 0, ppath), _numeric(pf, 1, ppath)])
-    ci = _numeric(cf, 0, cpath, integer=True)
-    cj = _numeric(cf, 1, cpath, integer=True)
+    pos = pf[[0, 1]].to_numpy(dtype=np.float64)
+    ci = cf[0].to_numpy(dtype=np.int64)
+    cj = cf[1].to_numpy(dtype=np.int64)
     # Decide whether ids are 0- or 1-based from the per-particle contact counts the
     # positions file carries (column 7), not from a guess.
     base = 0 if ci.min() == 0 or cj.min() == 0 else 1
     if pf.shape[1] >= 7:
-        count = _numeric(pf, 6, ppath, integer=True)
+        count = pf[6].to_numpy(dtype=np.int64)
         for b in (0, 1):
             if min(ci.min(), cj.min()) - b >= 0 and max(ci.max(), cj.max()) - b < n:
                 deg = np.bincount(np.concatenate([ci, cj]) - b, minlength=n)
@@ -435,23 +541,24 @@ def _read_datasim(folder):
                     base = b
                     break
     pid = np.arange(n, dtype=np.int64) + base
-    nrm = np.column_stack([_numeric(cf, 2, cpath), _numeric(cf, 3, cpath)])
-    fn = _numeric(cf, 5, cpath)
-    ft = _numeric(cf, 6, cpath) if cf.shape[1] > 6 else np.zeros(len(cf))
+    nrm = cf[[2, 3]].to_numpy(dtype=np.float64)
+    fn = cf[5].to_numpy(dtype=np.float64)
+    ft = cf[6].to_numpy(dtype=np.float64) if cf.shape[1] > 6 else np.zeros(len(cf))
     pairs, (nx, ny, fn, ft), n_wall, n_merged = _merge_contacts(
         ci, cj, pid, ppath, cpath, [nrm[:, 0], nrm[:, 1], fn, ft])
     nrm = np.column_stack([nx, ny])
-    try:
-        cell = np.array([float(params["boxVec1x"]), float(params["boxVec2y"])])
-    except (KeyError, ValueError):
+    if not parf.is_file():
         raise InputError("Parameters_final.dat with boxVec1x and boxVec2y is needed for the "
-                         "periodic cell", parf) from None
+                         "periodic cell", parf)
+    cell = np.array([key_float(params, "boxVec1x", parf, positive=True),
+                     key_float(params, "boxVec2y", parf, positive=True)])
     sheared = params.get("BCtype", "").lower().endswith("edwards")
     shift = _infer_shear_shift(pos, pairs, nrm, cell) if sheared else 0.0
     probe = ContactNetwork(pos, np.ones(n), pairs, cell=cell, shear_shift=shift)
     d = probe.minimum_image(pos[pairs[:, 1]] - pos[pairs[:, 0]])
     length = np.abs(np.einsum("ij,ij->i", d, nrm))
-    rad = _least_squares_radii(n, pairs, length, float(params.get("radius", 1.0)))
+    rad = _least_squares_radii(n, pairs, length,
+                               key_float(params, "radius", parf, default=1.0, positive=True))
     net = ContactNetwork(pos, rad, pairs, ids=pid, normal_force=fn, shear_force=ft,
                          cell=cell, shear_shift=shift, normals=nrm, source=str(ppath))
     return _finish(net, n_wall, n_merged)
@@ -511,26 +618,20 @@ def read_rigidlibrary(folder):
 def read_snapshot(path):
     """Read a DEM snapshot (``RUN/snapshots/NNNNN.npz``) as a network.
 
-    The snapshot's ``contacts`` are particle-particle index pairs; its scalars
-    (``axial_strain``, ``volumetric_strain``, ``q``) and ``walls`` are attached as the
-    attribute ``meta`` (a dict).
+    The file is read by :func:`mesoloop.rundir.read_snapshot_arrays` (the snapshot
+    schema's one reader). Its ``contacts`` are particle-particle index pairs; the other
+    arrays (``axial_strain``, ``volumetric_strain``, ``q``, ``walls``, ...) are attached as
+    the attribute ``meta`` (a dict, scalars as Python numbers).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"is not a readable .npz snapshot ({exc})", path) from None
-    missing = [k for k in ("position", "radius", "contacts") if k not in data]
-    if missing:
-        raise InputError(f"snapshot lacks {', '.join(missing)}", path)
-    kw = {k: data[k] for k in ("normal_force", "shear_force") if k in data}
+    from ..rundir import read_snapshot_arrays
+
+    data = read_snapshot_arrays(path)
+    kw = {k: data[k] for k in ("normal_force", "shear_force", "cell") if k in data}
     net = ContactNetwork(data["position"], data["radius"], data["contacts"], source=str(path),
-                         **kw)
+                         shear_shift=float(data.get("shear_shift", 0.0)), **kw)
     net.meta = {k: (v.item() if v.ndim == 0 else v) for k, v in data.items()
-                if k not in ("position", "radius", "contacts", "normal_force", "shear_force")}
+                if k not in ("position", "radius", "contacts", "normal_force", "shear_force",
+                             "cell", "shear_shift")}
     return _finish(net, 0, 0)
 
 

@@ -6,6 +6,7 @@ from .._csv import write_columns
 from .._io import provenance, write_json
 from ..indexes import loop_indexes
 from .loops import euler_check
+from .planarity import crossing_ids
 
 __all__ = ["network_summary", "write_network_results"]
 
@@ -17,8 +18,13 @@ def network_summary(network, loops, **parameters):
     mechanical_coordination_number, n_loops, euler`` (see :func:`euler_check`),
     ``number_fraction`` and ``area_fraction`` (keyed ``L3, L4, L5, L6+``, by ``sides``, the
     particles around each loop), the same by ``junction_sides`` under ``junction_*``, the
-    counts behind them, ``n_wall_contacts``, ``n_merged_contacts``, ``rattlers`` (ids) and
-    provenance.
+    counts behind them, ``n_wall_contacts``, ``n_merged_contacts``, ``rattlers`` (ids),
+    ``crossings`` and provenance.
+
+    ``crossings`` is ``{"count": K, "pairs": [[[i, j], [k, l]], ...]}``: the pairs of
+    crossing branches by particle ids, each branch as its two particles. It is empty
+    unless the loops were traced with ``find_loops(..., allow_crossings=True)``; with any
+    crossing the loops are faces of the drawing, not loops of a packing.
     """
     by_sides = loop_indexes(loops.sides, loops.area)
     by_junctions = loop_indexes(loops.junction_sides, loops.area)
@@ -47,6 +53,8 @@ def network_summary(network, loops, **parameters):
         "n_wall_contacts": network.n_wall_contacts,
         "n_merged_contacts": network.n_merged_contacts,
         "rattlers": network.rattlers.tolist(),
+        "crossings": {"count": int(len(loops.crossings)),
+                      "pairs": crossing_ids(network, loops.crossings).tolist()},
         **provenance(source=network.source, **parameters),
     }
 

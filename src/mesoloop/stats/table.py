@@ -12,12 +12,14 @@ tables written back are in fractions throughout.
 """
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from .._tables import read_table
 from ..errors import InputError
+# the index, macro and strain column names belong to the run directory's contract
+from ..rundir import INDEX_COLUMNS, MACRO_COLUMNS, STRAIN_COLUMNS
 
 __all__ = [
     "INDEX_COLUMNS",
@@ -29,15 +31,6 @@ __all__ = [
     "select_rows",
 ]
 
-#: The eight meso-structural indexes, in the order of the paper's Table 2: number
-#: fractions of loops with 3, 4, 5 and 6 or more sides, then their area fractions.
-INDEX_COLUMNS = ("omega_3", "omega_4", "omega_5", "omega_6+", "A_3", "A_4", "A_5", "A_6+")
-
-#: Macro-mechanical columns that are regressed on the component scores when present.
-MACRO_COLUMNS = ("axial_strain", "volumetric_strain", "q")
-
-#: The macro columns that are strains (dimensionless; scaled by ``strain_scale``).
-STRAIN_COLUMNS = ("axial_strain", "volumetric_strain")
 
 # Fractions of a whole may exceed 1 by rounding only; anything above this is a percentage.
 _FRACTION_MAX = 1.0 + 1e-6
@@ -58,11 +51,18 @@ class IndexTable:
         Columns kept to label rows in written tables (``snapshot``, ``method``,
         ``axial_strain`` where present).
     source : str
-        The file (or description) the table came from, used in error messages.
+        What the rows are, used in error messages: the file (or description) they came
+        from and, after a selection, which of its rows, e.g.
+        ``indexes.csv (12 rows of method 'graph')``, so that a message about the number of
+        rows is not read as one about the file.
     index_unit : {"fraction", "percent"}
         How the index values were written in the source.
     notes : tuple of str
         What was done to the input on reading (e.g. a unit conversion), for the record.
+    file : str
+        The file (or description) alone.
+    selection : tuple of str
+        The selections applied, in order (e.g. ``"of method 'graph'"``).
     """
 
     indexes: pd.DataFrame
@@ -71,6 +71,8 @@ class IndexTable:
     source: str
     index_unit: str
     notes: tuple = field(default=())
+    file: str = ""
+    selection: tuple = field(default=())
 
     @property
     def n_rows(self):
@@ -79,26 +81,22 @@ class IndexTable:
 
 
 def _read_csv(path):
-    path = Path(path)
-    if not path.exists():
-        raise InputError("file does not exist", source=path)
-    if not path.is_file():
-        raise InputError("is not a file", source=path)
-    raw = path.read_bytes()
-    if not raw.strip():
-        raise InputError("file is empty; expected a CSV table of indexes", source=path)
-    if b"\x00" in raw[:4096]:
-        raise InputError("is not a text CSV file (it holds binary data)", source=path)
-    try:
-        frame = pd.read_csv(path, skipinitialspace=True)
-    except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputError(f"cannot be read as CSV ({reason})", source=path) from None
-    return frame
+    """The table as text columns, read by the shared safe reader (one InputError a fault)."""
+    return read_table(path, what="CSV file", min_rows=0, skipinitialspace=True)
 
 
-def _numeric_column(frame, name, source):
-    """Column ``name`` as float64; text such as ``34.22%`` becomes 34.22 (percent)."""
+def _described(file, n, selection):
+    """``file (n rows of method 'graph' ...)``: what a selection of a file's rows is."""
+    if not selection:
+        return str(file)
+    return f"{file} ({n} row{'s' if n != 1 else ''} {' '.join(selection)})"
+
+
+def _numeric_column(frame, name, source, file_rows):
+    """Column ``name`` as float64; text such as ``34.22%`` becomes 34.22 (percent).
+
+    ``file_rows`` are the rows' data-row numbers in the file, for the messages.
+    """
     col = frame[name]
     had_percent = False
     if not pd.api.types.is_numeric_dtype(col):
@@ -110,7 +108,8 @@ def _numeric_column(frame, name, source):
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
             raise InputError(
-                f"column {name!r} has a non-numeric value {col.iloc[row]!r} in data row {row + 1}",
+                f"column {name!r} has a non-numeric value {col.iloc[row]!r} in data row "
+                f"{file_rows[row]}",
                 source=source,
             )
         col = values
@@ -160,6 +159,10 @@ def index_table_from_frame(frame, source="<table>", method=None):
             source=source,
         )
     notes = []
+    file = str(source)
+    selection = ()
+    # data-row numbers in the file, so that a message names the row the user can find
+    file_rows = np.arange(1, len(frame) + 1)
     if "method" in frame.columns:
         methods = frame["method"].astype("string").str.strip()
         present = sorted(set(methods.dropna()))
@@ -179,6 +182,9 @@ def index_table_from_frame(frame, source="<table>", method=None):
                     source=source,
                 )
             frame = frame.loc[keep].reset_index(drop=True)
+            file_rows = file_rows[keep]
+            selection = (f"of method {str(method)!r}",)
+            source = _described(file, len(frame), selection)
     elif method is not None:
         raise InputError(
             f"has no 'method' column, so rows of method {method!r} cannot be chosen",
@@ -190,13 +196,14 @@ def index_table_from_frame(frame, source="<table>", method=None):
     cols = {}
     any_percent_sign = False
     for name in INDEX_COLUMNS + tuple(c for c in MACRO_COLUMNS if c in frame.columns):
-        values, had_percent = _numeric_column(frame, name, source)
+        values, had_percent = _numeric_column(frame, name, source, file_rows)
         if name in INDEX_COLUMNS:
             any_percent_sign |= had_percent
         nan = np.flatnonzero(~np.isfinite(values.to_numpy()))
         if nan.size:
             raise InputError(
-                f"column {name!r} has a missing or non-finite value in data row {nan[0] + 1}",
+                f"column {name!r} has a missing or non-finite value in data row "
+                f"{file_rows[nan[0]]}",
                 source=source,
             )
         cols[name] = values.reset_index(drop=True)
@@ -206,7 +213,7 @@ def index_table_from_frame(frame, source="<table>", method=None):
         r, c = np.argwhere(idx.to_numpy() < 0)[0]
         raise InputError(
             f"column {INDEX_COLUMNS[c]!r} has a negative index {idx.iat[r, c]} in data row "
-            f"{r + 1}",
+            f"{file_rows[r]}",
             source=source,
         )
     percent = any_percent_sign or float(idx.to_numpy().max()) > _FRACTION_MAX
@@ -229,6 +236,8 @@ def index_table_from_frame(frame, source="<table>", method=None):
         source=str(source),
         index_unit="percent" if percent else "fraction",
         notes=tuple(notes),
+        file=file,
+        selection=selection,
     )
 
 
@@ -304,11 +313,16 @@ def select_rows(table, min_axial_strain=None, max_axial_strain=None):
     def sub(frame):
         return frame.loc[keep].reset_index(drop=True)
 
+    selection = table.selection + (
+        f"with axial strain in [{min_axial_strain}, {max_axial_strain}]",)
+    file = table.file or table.source
     return IndexTable(
         indexes=sub(table.indexes),
         macro=sub(table.macro),
         labels=sub(table.labels),
-        source=table.source,
+        source=_described(file, int(keep.sum()), selection),
         index_unit=table.index_unit,
         notes=table.notes,
+        file=file,
+        selection=selection,
     )
