@@ -1,0 +1,251 @@
+"""The built-in engine and the LAMMPS engine side by side: the same packing, the same steps.
+
+::
+
+    python benchmarks/dem_vs_lammps.py [--particles 10000] [--steps 2000] [--no-2rank]
+
+Needs the ``lammps`` extra (``pip install "mesoloop[lammps]"``); without it the script says
+so and exits with status 2. What it does:
+
+1. a dense packing of ``--particles`` disks (``bench_dem.dense_packing``: diameters 0.8-1.2
+   mm, radius growth and servo walls in the built-in engine), switched to one kn = 1e8 N/m
+   for every contact (the constant stiffness mode, so both engines have exactly one model);
+2. from that state, both engines with the biaxial settings (side walls servo at 20 kPa with
+   the PI term, top wall down at 0.05 m/s, friction 0.5, damping 0.7, the same time step):
+   200 steps to warm up, then ``--steps`` timed steps, for the built-in engine on one core
+   (serial kernels), :class:`mesoloop.dem.lammps.LammpsEngine` on 1 MPI rank in this process,
+   and on 2 ranks under the mpich wheel's mpiexec (this script again, in ``--worker`` mode);
+3. prints particle-steps per second and, as its last line, JSON with
+   ``mesoloop_particle_steps_per_s``, ``lammps_particle_steps_per_s`` (1 rank),
+   ``lammps_2rank_particle_steps_per_s``, ``ratio`` (built-in over LAMMPS on 1 rank),
+   ``n_particles``, ``steps``, and the load average before and after.
+
+Nothing is asserted; the machine may be shared, so the load average is printed.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+KN = 1.0e8
+SIGMA0 = 2.0e4
+OPTIONS = dict(density=2650.0, thickness=1.0, stiffness_mode="constant", kn=KN,
+               stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7)
+WALLS = (["servo", "servo", "velocity", "velocity"], [SIGMA0, SIGMA0, 0.0, -0.05], [50, 50, 0, 0])
+
+
+def packing(n, path):
+    """The dense packing of ``bench_dem`` in the constant mode, saved to ``path``."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_dem import dense_packing
+    s = dense_packing(n)
+    np.savez(path, position=s.position, radius=s.radius, walls=s.walls, dt=s.dt)
+
+
+def timed(engine, steps):
+    """Particle-steps per second of wall-clock time and of this process's CPU time."""
+    engine.set_walls(*WALLS)
+    engine.run(200)
+    t, c = time.perf_counter(), time.process_time()
+    engine.run(steps)
+    return (engine.n * steps / (time.perf_counter() - t),
+            engine.n * steps / (time.process_time() - c))
+
+
+def lammps_rate(path, steps):
+    from mesoloop.dem.lammps import LammpsEngine
+    d = np.load(path)
+    e = LammpsEngine(d["position"], d["radius"], d["walls"], dt=float(d["dt"]), **OPTIONS)
+    try:
+        return timed(e, steps), e.n_ranks
+    finally:
+        e.close()
+
+
+def isotropic_packing(n, path, seed=0):
+    """A packing of ``n`` disks in the constant mode, frictionless, servoed to SIGMA0 on all
+    four walls until at rest (unbalanced ratio below 1e-4 or 100,000 steps), velocities zeroed."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_dem import dense_packing
+
+    from mesoloop.dem import DEMSystem
+    s = dense_packing(n, seed=seed)
+    b = DEMSystem(s.position, s.radius, s.walls, dt=s.dt, parallel=False,
+                  **{**OPTIONS, "friction": 0.0})
+    b.set_walls(["servo"] * 4, [SIGMA0] * 4)
+    for _ in range(100):
+        b.run(1000)
+        m = b.measure()
+        if m.unbalanced_ratio < 1e-4 and np.abs(m.wall_stress / SIGMA0 - 1).max() < 0.005:
+            break
+    np.savez(path, position=b.position, radius=b.radius, walls=b.walls, dt=b.dt)
+    return m
+
+
+def biaxial_curve(engine, strain_max, every=0.001):
+    """Drive ``engine`` (at rest, isotropic) through the biaxial loading; rows every ``every``.
+
+    Side walls servo at SIGMA0 (PI law, 50 steps), bottom fixed, top down at 0.05 m/s,
+    friction 0.5, damping 0.7 (the engine's). A row at the first step past each multiple of
+    ``every`` of axial strain (``stop_height``): axial strain, volumetric strain, sigma1 (top
+    wall), sigma3 (mean of the side walls), the Love stress's xx and yy.
+    """
+    engine.set_walls(*WALLS)
+    w = np.array(engine.walls)
+    h0, w0 = w[3] - w[2], w[1] - w[0]
+    rows = []
+    k = 1
+    while k * every <= strain_max + 1e-12:
+        engine.run(10**9, friction=0.5, stop_height=h0 * (1.0 - k * every))
+        m = engine.measure(0.5)
+        w = np.array(engine.walls)
+        h, wd = w[3] - w[2], w[1] - w[0]
+        s = m.wall_stress
+        rows.append([(h0 - h) / h0, (wd * h - w0 * h0) / (w0 * h0), s[3], 0.5 * (s[0] + s[1]),
+                     m.love[0, 0], m.love[1, 1], engine.step_count])
+        k += 1
+    return np.array(rows)
+
+
+def validate(n, strain_max, packing_path=None):
+    """Both engines from one isotropic packing through the biaxial loading: the differences.
+
+    As a yardstick for what chaos alone does, the built-in engine runs a second time from the
+    same packing with every centre moved by 1e-9 of the smallest diameter in a random
+    direction: the RMS difference between those two runs of one model is the noise floor.
+    """
+    from mesoloop.dem import DEMSystem
+    from mesoloop.dem.lammps import LammpsEngine
+    with tempfile.TemporaryDirectory() as tmp:
+        path = packing_path or os.path.join(tmp, "iso.npz")
+        t = time.perf_counter()
+        if not os.path.exists(path):
+            m = isotropic_packing(n, path)
+            print(f"isotropic packing of {n} disks in {time.perf_counter() - t:.0f} s: "
+                  f"unbalanced {m.unbalanced_ratio:.2g}, wall stresses "
+                  f"{np.round(m.wall_stress).tolist()} Pa, Z = {m.coordination_number:.2f}")
+        d = np.load(path)
+        args = (d["position"], d["radius"], d["walls"])
+        rng = np.random.default_rng(1)
+        angle = rng.uniform(0.0, 2.0 * np.pi, d["radius"].size)
+        kick = 2e-9 * float(d["radius"].min()) * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        curves = {}
+        for name, make in (
+                ("builtin", lambda: DEMSystem(*args, dt=float(d["dt"]), parallel=False,
+                                              **OPTIONS)),
+                ("builtin, perturbed", lambda: DEMSystem(args[0] + kick, *args[1:],
+                                                         dt=float(d["dt"]), parallel=False,
+                                                         **OPTIONS)),
+                ("lammps", lambda: LammpsEngine(*args, dt=float(d["dt"]), **OPTIONS))):
+            t = time.perf_counter()
+            e = make()
+            curves[name] = biaxial_curve(e, strain_max)
+            if name == "lammps":
+                e.close()
+            print(f"  {name}: {curves[name][-1, 6]:.0f} steps in {time.perf_counter() - t:.0f} s")
+    b, lm = curves["builtin"], curves["lammps"]
+    # per run: q/sigma3 from the walls, from the Love stress, volumetric strain, sigma3
+    out = {name: ((c[:, 2] - c[:, 3]) / c[:, 3], (c[:, 5] - c[:, 4]) / c[:, 4], c[:, 1], c[:, 3])
+           for name, c in curves.items()}
+    print("  strain %   q/s3 wall (ours, LAMMPS)   q/s3 Love (ours, LAMMPS)   ev % (ours, LAMMPS)"
+          "   s3 kPa (ours, LAMMPS)")
+    for r in range(0, b.shape[0], max(1, b.shape[0] // 10)):
+        print(f"  {100 * b[r, 0]:7.2f}   {out['builtin'][0][r]:8.3f} {out['lammps'][0][r]:8.3f}"
+              f"            {out['builtin'][1][r]:8.3f} {out['lammps'][1][r]:8.3f}"
+              f"           {100 * b[r, 1]:7.3f} {100 * lm[r, 1]:7.3f}"
+              f"        {b[r, 3] / 1e3:7.2f} {lm[r, 3] / 1e3:7.2f}")
+    result = {"n_particles": n, "strain_max": strain_max, "rows": int(b.shape[0])}
+    for key, k in (("q_over_s3_wall", 0), ("q_over_s3_love", 1), ("volumetric_strain", 2)):
+        x, y, z = out["builtin"][k], out["lammps"][k], out["builtin, perturbed"][k]
+        peak = max(np.abs(x).max(), np.abs(y).max())
+        result[f"{key}_rms_diff_pct_of_peak"] = float(100 * np.sqrt(np.mean((x - y) ** 2)) / peak)
+        result[f"{key}_noise_floor_pct_of_peak"] = float(
+            100 * np.sqrt(np.mean((x - z) ** 2)) / max(np.abs(x).max(), np.abs(z).max()))
+        result[f"{key}_peak_builtin"] = float(np.abs(x).max())
+        result[f"{key}_peak_lammps"] = float(np.abs(y).max())
+    for name in ("builtin", "lammps"):
+        s3 = out[name][3]
+        result[f"sigma3_max_dev_pct_{name}"] = float(100 * np.abs(s3 / SIGMA0 - 1).max())
+        result[f"sigma3_rms_dev_pct_{name}"] = float(100 * np.sqrt(np.mean((s3 / SIGMA0 - 1) ** 2)))
+    return result
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=10_000)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--no-2rank", action="store_true", help="skip the run on 2 MPI ranks")
+    ap.add_argument("--validate", action="store_true",
+                    help="instead: both engines through a biaxial loading from one isotropic "
+                         "packing of --particles disks to --strain; prints the differences")
+    ap.add_argument("--strain", type=float, default=0.03, help="axial strain of --validate")
+    ap.add_argument("--packing", help="--validate: the isotropic packing's npz (made and kept "
+                                      "there if missing)")
+    ap.add_argument("--worker", metavar="NPZ", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.validate:
+        print(json.dumps(validate(args.particles, args.strain, args.packing)))
+        return
+    if args.worker:
+        (rate, cpu), ranks = lammps_rate(args.worker, args.steps)
+        from mpi4py import MPI
+        # CPU time: the busiest rank's
+        cpu = MPI.COMM_WORLD.allreduce(cpu, op=MPI.MIN)
+        if MPI.COMM_WORLD.Get_rank() == 0:
+            print(json.dumps({"rate": rate, "cpu_rate": cpu, "ranks": ranks}))
+        return
+    from mesoloop.dem import _mpi
+    from mesoloop.errors import InputError
+    try:
+        lammps, _ = _mpi.load()
+    except InputError as exc:
+        print(exc)
+        sys.exit(2)
+    from mesoloop.dem import DEMSystem
+    from mesoloop.dem.lammps import mpiexec_command
+    load0 = os.getloadavg()[0]
+    print(f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {load0:.2f} on "
+          f"{os.cpu_count()} cores")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "packing.npz")
+        t = time.perf_counter()
+        packing(args.particles, path)
+        d = np.load(path)
+        print(f"dense packing of {args.particles} disks in {time.perf_counter() - t:.0f} s; "
+              f"dt = {float(d['dt']):.4g} s; {args.steps} timed steps after 200")
+        b = DEMSystem(d["position"], d["radius"], d["walls"], dt=float(d["dt"]), parallel=False,
+                      **OPTIONS)
+        ours, ours_cpu = timed(b, args.steps)
+        print("  particle-steps/s           wall clock   per CPU second")
+        print(f"  built-in engine, 1 core:  {ours:10.4g}   {ours_cpu:10.4g}")
+        (one, one_cpu), _ = lammps_rate(path, args.steps)
+        print(f"  LAMMPS engine, 1 rank:    {one:10.4g}   {one_cpu:10.4g}")
+        two = two_cpu = None
+        if not args.no_2rank:
+            cmd = mpiexec_command(2, [sys.executable, os.path.abspath(__file__), "--worker", path,
+                                      "--steps", str(args.steps)])
+            r = subprocess.run(cmd, check=False, capture_output=True, text=True)
+            if r.returncode != 0:
+                print(r.stderr[-2000:])
+            else:
+                res = json.loads(r.stdout.strip().splitlines()[-1])
+                two, two_cpu = res["rate"], res["cpu_rate"]
+                print(f"  LAMMPS engine, 2 ranks:   {two:10.4g}   {two_cpu:10.4g} (busiest rank)")
+    load1 = os.getloadavg()[0]
+    print(f"load average after {load1:.2f}; LAMMPS {lammps.__version__}")
+    print(json.dumps({"mesoloop_particle_steps_per_s": ours, "lammps_particle_steps_per_s": one,
+                      "lammps_2rank_particle_steps_per_s": two, "ratio": ours / one,
+                      "n_particles": args.particles, "steps": args.steps,
+                      "cpu_time_rates": {"mesoloop": ours_cpu, "lammps": one_cpu,
+                                         "lammps_2rank_busiest_rank": two_cpu},
+                      "load_before": load0, "load_after": load1}))
+
+
+if __name__ == "__main__":
+    main()

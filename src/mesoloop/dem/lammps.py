@@ -1,0 +1,1025 @@
+"""LAMMPS as an engine of the biaxial protocol (:class:`LammpsEngine`), for runs on many ranks.
+
+The model is the built-in engine's (:mod:`mesoloop.dem.engine`), expressed with LAMMPS's own
+commands; ``docs/lammps.md`` lists the commands, how to run on a cluster, the measured
+agreement and speed.
+
+- Disks: ``units si``, ``dimension 2``, ``atom_style sphere``, ``fix nve/sphere disc``
+  (velocity Verlet; I = m r^2 / 2), ``fix enforce2d``; the masses are set to the built-in
+  engine's, rho pi R^2 t, with the radii given to the constructor.
+- Contacts: ``pair_style granular`` with ``hooke kn 0`` (normal force kn * overlap, no
+  damping), ``tangential linear_history ks 0 mu`` (incremental shear spring turned with the
+  contact frame, Coulomb limit) and ks = kn / kappa. In the constant stiffness mode kn is
+  one number. In the deformability mode (kn = 2 E* t min(R1, R2) / (R1 + R2) between disks)
+  the disks get atom types by radius, bins of equal width in log R, and each type pair the
+  kn that makes the worst relative error over the disk pairs it holds smallest; the number
+  of bins is the smallest whose worst error is below ``kn_tolerance`` (1 % by default).
+  The error depends on radius ratios only, so the radius growth (a common factor) keeps it.
+  A per-pair kn is not available: LAMMPS's linear normal model takes its coefficients per
+  type pair.
+- Walls: four ``fix wall/gran/region`` (the same contact model, kn = 2 E* t or the constant
+  kn, friction ``wall_friction``) on four ``region plane``s that move by displacement
+  variables (``move v_d0 NULL NULL``); their ``contacts`` arrays give the wall forces.
+- Local damping: ``fix damping/cundall alpha alpha``, the last force fix.
+- The servo law runs in Python inside the LAMMPS run: a ``fix external pf/callback`` calls
+  :meth:`LammpsEngine._servo` every ``servo_every`` steps, after the forces of the step; it
+  reduces the wall forces and contact counts over the ranks, applies the law of
+  :func:`mesoloop.dem._kernels.run_steps` (proportional part and PI part) and sets each
+  wall's displacement variable (through LAMMPS internal variables) for the next steps, so a
+  wall moves at constant velocity between two updates. With ``servo_every = 1`` (the
+  default) the walls follow the built-in engine's every-step servo step for step; a coarser
+  update multiplies the loop gain (10 steps with the gain 0.5 made the walls oscillate).
+- ``stop_height`` is exact to the step: the wall motion up to the next servo update is
+  known, so the step at which the height first reaches it is computed ahead and a
+  ``fix halt`` ends the run after that step.
+
+Known differences from the built-in engine (``docs/dem.md``, "Against LAMMPS"): the
+sliding velocity's lever arm (LAMMPS takes R, we R - overlap/2), damping at zero velocity
+(``damping/cundall`` damps a force on a disk at rest), and the velocities: LAMMPS holds
+full-step velocities v(t), the built-in engine v(t - dt/2). Each :meth:`run` call starts with
+LAMMPS's setup, which recomputes the forces of the current state and lets
+``damping/cundall`` damp them with the sign of v(t) instead of v(t - dt/2); so the chunking of
+a run into :meth:`run` calls changes the trajectory slightly (where a velocity changes sign
+within the half step; a resumed run does the same at the same step, see :meth:`state_dict`).
+"""
+
+import ctypes
+import logging
+import math
+import os
+import shutil
+import tempfile
+
+import numpy as np
+
+from ..errors import InputError
+from ..network.core import rattler_mask
+from . import _mpi
+from .engine import MAX_SAFETY, critical_time_step
+from .interface import BlowUpError, Engine, Measurement
+
+__all__ = ["LammpsEngine", "mpiexec_command", "stiffness_types"]
+
+_log = logging.getLogger(__name__)
+
+# outward normals of the walls (from a disk towards the wall): left, right, bottom, top
+_WALL_NX = np.array([-1.0, 1.0, 0.0, 0.0])
+_WALL_NY = np.array([0.0, 0.0, -1.0, 1.0])
+_WALL_FIX = ("mwall0", "mwall1", "mwall2", "mwall3")
+_WALL_FIX_B = tuple(f.encode() for f in _WALL_FIX)
+_BASE = tuple(f"base{w}".encode() for w in range(4))
+_VDT = tuple(f"vdt{w}".encode() for w in range(4))
+# no run of this engine gets near this many steps: "no halt planned"
+_NEVER = 2.0**62
+
+# LAMMPS library constants (lammps.constants); repeated so that they are known before import
+_STYLE_ATOM, _STYLE_LOCAL = 1, 2
+_TYPE_ARRAY = 2
+
+
+def mpiexec_command(n_ranks, argv):
+    """The command line that runs ``argv`` on ``n_ranks`` MPI ranks with the mpich wheel's mpiexec.
+
+    For users without an MPI installation (the ``mpich`` wheel of the ``lammps`` extra brings
+    its own launcher). On a cluster use the site's launcher instead (``docs/lammps.md``).
+
+    Parameters
+    ----------
+    n_ranks : int
+        Number of ranks, at least 1.
+    argv : sequence of str
+        The program and its arguments, e.g. ``[sys.executable, "script.py"]``.
+
+    Returns
+    -------
+    list of str
+        ``[".../bin/mpiexec", "-n", "<n_ranks>", *argv]``, for :func:`subprocess.run`.
+    """
+    if int(n_ranks) != n_ranks or n_ranks < 1:
+        raise InputError(f"must be a positive integer, got {n_ranks!r}", "n_ranks")
+    exe = _mpi.mpich_file("bin", "mpiexec")
+    if exe is None:
+        raise InputError(f"the mpich wheel's mpiexec is not installed; install it with "
+                         f"`{_mpi.INSTALL_HINT}`", "mpiexec_command")
+    return [exe, "-n", str(int(n_ranks)), *map(str, argv)]
+
+
+class _Buffer:
+    """A numpy view of LAMMPS memory (np.ctypeslib.as_array makes a ctypes type per call,
+    which costs more than the whole servo update)."""
+
+    def __init__(self, address, shape):
+        self.__array_interface__ = {"data": (address, False), "shape": shape,
+                                    "typestr": "<f8", "version": 3}
+
+
+def _view(address, shape):
+    return np.asarray(_Buffer(address, shape))
+
+
+def _num(x):
+    """A float for a LAMMPS command: repr round-trips, so LAMMPS reads the very double."""
+    return repr(float(x))
+
+
+# ------------------------------------------------------------------ deformability binning
+def _type_table(rmin, rmax, count):
+    """Per-type-pair kn factors and their worst relative error.
+
+    ``rmin``, ``rmax`` (T,): the smallest and largest radius of the disks of each type (bins
+    ordered by radius), ``count`` (T,) how many. The deformability factor of a pair is
+    f = 2 min(R1, R2) / (R1 + R2): for types a < b it lies between f(rmin_a, rmax_b) and
+    f(rmax_a, rmin_b) (f grows with the smaller radius and falls with the larger), within a
+    type between f(rmin_a, rmax_a) and 1. The harmonic mean of the two ends makes the largest
+    relative error over the range smallest, (f_hi - f_lo) / (f_hi + f_lo).
+
+    Returns
+    -------
+    table : (T, T) float
+        Factor of each type pair (symmetric).
+    worst : float
+        Largest relative error over the type pairs that hold at least one disk pair.
+    """
+    t = rmin.shape[0]
+    table = np.ones((t, t))
+    worst = 0.0
+    for a in range(t):
+        for b in range(a, t):
+            if a == b:
+                f_lo = 2.0 * rmin[a] / (rmin[a] + rmax[a])
+                f_hi = 1.0
+                pairs = count[a] >= 2
+            else:
+                f_lo = 2.0 * rmin[a] / (rmin[a] + rmax[b])
+                f_hi = 2.0 * rmax[a] / (rmax[a] + rmin[b])
+                pairs = count[a] >= 1 and count[b] >= 1
+            table[a, b] = table[b, a] = 2.0 * f_lo * f_hi / (f_lo + f_hi)
+            if pairs:
+                worst = max(worst, (f_hi - f_lo) / (f_hi + f_lo))
+    return table, worst
+
+
+def stiffness_types(radius, tolerance=0.01, n_types=None, max_types=256):
+    """Atom types by radius whose per-type-pair kn is within ``tolerance`` of the deformability kn.
+
+    Parameters
+    ----------
+    radius : (N,) float
+        m.
+    tolerance : float
+        Largest relative error allowed for any pair of disks (the bins are refined until the
+        worst error is below it).
+    n_types : int, optional
+        Use exactly this many bins (the tolerance is then not enforced).
+    max_types : int
+
+    Returns
+    -------
+    types : (N,) int
+        0-based type of each disk (bins of equal width in log R, ascending).
+    table : (T, T) float
+        kn / (E* t) of each type pair.
+    worst : float
+        The largest relative error of kn over all disk pairs (see :func:`_type_table`).
+    """
+    r = np.asarray(radius, np.float64)
+    lr = np.log(r)
+    lo, span = float(lr.min()), float(lr.max() - lr.min())
+    counts = [n_types] if n_types else range(1, max_types + 1)
+    for nb in counts:
+        if span > 0.0:
+            types = np.minimum(((lr - lo) / span * nb).astype(np.int64), nb - 1)
+        else:
+            types = np.zeros(r.shape[0], np.int64)
+        count = np.bincount(types, minlength=nb)
+        rmin = np.full(nb, np.inf)
+        rmax = np.full(nb, -np.inf)
+        np.minimum.at(rmin, types, r)
+        np.maximum.at(rmax, types, r)
+        # an empty bin gets the radius of its middle (no pair uses it)
+        empty = count == 0
+        mid = np.exp(lo + span * (np.arange(nb) + 0.5) / nb)
+        rmin[empty] = rmax[empty] = mid[empty]
+        table, worst = _type_table(rmin, rmax, count)
+        if n_types or worst < tolerance:
+            return types, table, worst
+    raise InputError(f"needs more than {max_types} stiffness types to keep kn within "
+                     f"{tolerance:.2%} of the deformability value", "radius")
+
+
+# ---------------------------------------------------------------------------- the engine
+class LammpsEngine(Engine):
+    """Disks between four rigid walls, advanced by LAMMPS (see the module notes).
+
+    Parameters
+    ----------
+    position, radius, walls, density, thickness, stiffness_mode, effective_modulus, kn, \
+stiffness_ratio, friction, wall_friction, damping, gravity, safety_factor, dt, skin, \
+servo_gain, servo_max_velocity, velocity, omega
+        As for :class:`mesoloop.dem.DEMSystem` (same defaults, same checks, the same time
+        step). ``velocity`` and ``omega`` are taken as LAMMPS's full-step velocities.
+    parallel : bool, optional
+        Ignored (LAMMPS parallelises over MPI ranks).
+    servo_every : int
+        Steps between two updates of the servo walls (1: every step, as the built-in engine).
+        Between updates a wall keeps its velocity; the integral part of the PI law grows by
+        ``servo_every`` steps' worth at each update, so the integral time stays in steps.
+        A coarser update delays the wall's response by up to ``servo_every`` steps and, as the
+        wall moves ``servo_every`` times farther on one decision, multiplies the loop gain
+        seen by the wall's own contact springs by ``servo_every``: keep ``servo_gain *
+        servo_every`` well below 2 (the default gain 0.5 with 1 to 3).
+    comm : mpi4py communicator, optional
+        The ranks that share this LAMMPS instance (default ``MPI.COMM_WORLD``; every rank
+        calls every method, SPMD).
+    kn_tolerance : float
+        Deformability mode: largest relative error of a pair's kn (default 0.01).
+
+    Attributes
+    ----------
+    name : str
+        ``"lammps"``.
+    rank : int
+        MPI rank of this process (0 writes the files).
+    kn_max_error : float
+        Largest relative error of kn over all disk pairs (0 in the constant mode).
+    n_types : int
+        Atom types (stiffness bins).
+    position, velocity, omega, radius, walls, wall_velocity, wall_force, step_count, n, dt, \
+thickness
+        As in :class:`mesoloop.dem.interface.Engine`, on every rank, as of the end of the last
+        :meth:`run`. ``wall_force`` is the force at the current positions (the built-in engine's
+        is that of the step before); ``wall_velocity`` is the velocity the walls move at from
+        the current step on.
+    """
+
+    name = "lammps"
+
+    def __init__(self, position, radius, walls, *, density=2650.0, thickness=1.0,
+                 stiffness_mode="deformability", effective_modulus=1.0e8, kn=1.0e8,
+                 stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
+                 gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
+                 servo_max_velocity=0.5, velocity=None, omega=None, parallel=None,
+                 servo_every=1, comm=None, kn_tolerance=0.01):
+        pos, rad, wl = _check_geometry(position, radius, walls)
+        n = pos.shape[0]
+        _check_parameters(density=density, thickness=thickness, stiffness_mode=stiffness_mode,
+                          effective_modulus=effective_modulus, kn=kn,
+                          stiffness_ratio=stiffness_ratio, friction=friction,
+                          wall_friction=wall_friction, damping=damping)
+        if int(servo_every) != servo_every or servo_every < 1:
+            raise InputError(f"must be a positive integer, got {servo_every!r}", "servo_every")
+        if not (0.0 < kn_tolerance < 1.0):
+            raise InputError(f"must be in (0, 1), got {kn_tolerance}", "kn_tolerance")
+        tc = critical_time_step(rad, density, thickness, stiffness_mode, effective_modulus, kn)
+        if dt is None:
+            if not 0 < safety_factor <= MAX_SAFETY:
+                raise InputError(f"must be in (0, {MAX_SAFETY}], got {safety_factor}: a larger "
+                                 "time step makes a dense packing unstable", "safety_factor")
+            dt = safety_factor * tc
+        elif not (0 < dt <= MAX_SAFETY * tc):
+            raise InputError(
+                f"{dt:.3g} s is above {MAX_SAFETY} sqrt(m_min/k_max) = {MAX_SAFETY * tc:.3g} s, "
+                "where a dense packing is unstable", "dt")
+        skin = 0.4 * float(rad.min()) if skin is None else float(skin)
+        if not skin > 0:
+            raise InputError(f"must be positive, got {skin}", "skin")
+        vel = np.zeros((n, 2)) if velocity is None else np.array(velocity, np.float64).reshape(n, 2)
+        om = np.zeros(n) if omega is None else np.array(omega, np.float64).reshape(n)
+        self._p = dict(
+            n=n, density=float(density), thickness=float(thickness),
+            mode=stiffness_mode, emod_t=float(effective_modulus) * float(thickness),
+            kn_const=float(kn), kappa=float(stiffness_ratio), friction=float(friction),
+            wall_friction=float(wall_friction), damping=float(damping), gravity=float(gravity),
+            dt=float(dt), critical_dt=tc, skin=skin, servo_gain=float(servo_gain),
+            servo_max_velocity=float(servo_max_velocity), servo_every=int(servo_every),
+            kn_tolerance=float(kn_tolerance))
+        self._init_python_side()
+        self.radius = rad.copy()
+        self.mass = float(density) * math.pi * rad**2 * float(thickness)
+        self.walls = wl.copy()
+        self.wall_origin = wl.copy()
+        if stiffness_mode == "deformability":
+            types, table, worst = stiffness_types(rad, kn_tolerance)
+        else:
+            types, table, worst = np.zeros(n, np.int64), np.ones((1, 1)), 0.0
+        self.types, self.kn_table, self.kn_max_error = types, table, float(worst)
+        self.type_radius = rad.copy()
+        if stiffness_mode == "deformability":
+            _log.info("deformability stiffness: %d atom types by radius, largest kn error "
+                      "%.3f %% over all disk pairs", table.shape[0], 100.0 * worst)
+        # the box: the walls plus a margin, so that walls moving out keep the disks inside
+        width, height = wl[1] - wl[0], wl[3] - wl[2]
+        margin = max(0.5 * max(width, height), 20.0 * float(rad.max()))
+        self.box = np.array([wl[0] - margin, wl[1] + margin, wl[2] - margin, wl[3] + margin])
+        self._open(comm)
+        self._create(pos, rad, vel, om)
+        self._define_model()
+        self._setup_run()
+
+    # ------------------------------------------------------------------ set-up
+    def _init_python_side(self):
+        p = self._p
+        self.n = p["n"]
+        self.dt = p["dt"]
+        self.thickness = p["thickness"]
+        self.critical_dt = p["critical_dt"]
+        self.step_count = 0
+        self.mu = p["friction"]
+        self.wall_mode = np.zeros(4, np.int64)
+        self.wall_target = np.zeros(4)
+        self.wall_integral_steps = np.zeros(4)
+        self.wall_integral_velocity = np.zeros(4)
+        self.wall_velocity = np.zeros(4)
+        self.wall_force = np.zeros(4)
+        self.wall_stiffness = np.zeros(4)
+        # wall w sits at wall_origin[w] + (wall_base[w] + wall_vdt[w] * step): the very
+        # expression LAMMPS evaluates for its region, so both agree to the bit
+        self.wall_base = np.zeros(4)
+        self.wall_vdt = np.zeros(4)
+        self.stop_height = -1.0
+        self.halt_step = _NEVER
+        # the servo's last update: its step and the integral parts before it, so that
+        # LAMMPS's setup calling the servo again at that step repeats the update exactly
+        self.servo_step = -1
+        self.servo_vint_before = np.zeros(4)
+        self.generation = 0
+        self._lmp = None
+        self._callback_error = None
+        self._needs_init = True
+
+    def agree(self, value):
+        """``value`` as rank 0 has it, on every rank (see :meth:`Engine.agree`)."""
+        if self.comm is None or self.n_ranks == 1:
+            return value
+        return self.comm.bcast(value, root=0)
+
+    @classmethod
+    def writes_files(cls):
+        """Whether this process writes the run's files: only MPI rank 0 does."""
+        return _mpi.world_rank_from_environment() == 0
+
+    def _open(self, comm):
+        lammps, MPI = _mpi.load()
+        if comm is None and MPI is not None:
+            comm = MPI.COMM_WORLD
+        if comm is None and _mpi.world_size_from_environment() > 1:
+            raise InputError("running on several MPI ranks needs mpi4py; install it with "
+                             f"`{_mpi.INSTALL_HINT}`", "engine 'lammps'")
+        self.comm = comm
+        self.rank = 0 if comm is None else comm.Get_rank()
+        self.n_ranks = 1 if comm is None else comm.Get_size()
+        args = ["-log", "none", "-screen", "none", "-nocite"]
+        try:
+            self._lmp = (lammps.lammps(cmdargs=args, comm=comm) if self.n_ranks > 1
+                         else lammps.lammps(cmdargs=args))
+        except Exception as exc:
+            raise InputError(f"LAMMPS could not be started ({exc}); reinstall it with "
+                             f"`{_mpi.INSTALL_HINT}`", "engine 'lammps'") from None
+        self.lammps_version = self._lmp.version()
+
+    def _cmd(self, *lines):
+        for line in lines:
+            self._lmp.command(line)
+
+    def _create(self, pos, rad, vel, om):
+        """A new box with the disks (the part a restart file replaces)."""
+        n, b = self.n, self.box
+        ntypes = self.kn_table.shape[0]
+        self._cmd("units si", "dimension 2", "atom_style sphere", "atom_modify map array",
+                  "boundary f f p", "newton on",
+                  f"region box block {_num(b[0])} {_num(b[1])} {_num(b[2])} {_num(b[3])} "
+                  "-0.5 0.5 units box",
+                  f"create_box {ntypes} box")
+        x3 = np.zeros((n, 3))
+        x3[:, :2] = pos
+        self._lmp.create_atoms(n, list(range(1, n + 1)), (self.types + 1).tolist(),
+                               x3.ravel().tolist())
+        self._scatter("radius", rad)
+        self._scatter("rmass", self.mass)
+        v3 = np.zeros((n, 3))
+        v3[:, :2] = vel
+        self._scatter("v", v3, 3)
+        w3 = np.zeros((n, 3))
+        w3[:, 2] = om
+        self._scatter("omega", w3, 3)
+        self._cmd(f"timestep {_num(self.dt)}")
+
+    def _scatter(self, name, values, count=1):
+        """Set a per-atom property of every disk, by atom ID (1 + index), on every rank."""
+        values = np.ascontiguousarray(values, np.float64).ravel()
+        if name == "type":
+            values = np.ascontiguousarray(values, np.int32)
+            self._lmp.scatter_atoms(name, 0, count, np.ctypeslib.as_ctypes(values))
+        else:
+            self._lmp.scatter_atoms(name, 1, count, np.ctypeslib.as_ctypes(values))
+
+    def _pair_coeff_commands(self, mu):
+        p = self._p
+        t = self.kn_table.shape[0]
+        base = p["emod_t"] if p["mode"] == "deformability" else p["kn_const"]
+        out = []
+        for a in range(t):
+            for b in range(a, t):
+                k = base * self.kn_table[a, b]
+                out.append(f"pair_coeff {a + 1} {b + 1} hooke {_num(k)} 0.0 tangential "
+                           f"linear_history {_num(k / p['kappa'])} 0.0 {_num(mu)} "
+                           "damping velocity")
+        return out
+
+    @property
+    def n_types(self):
+        """Number of LAMMPS atom types (stiffness bins; 1 in the constant mode)."""
+        return int(self.kn_table.shape[0])
+
+    @property
+    def kn_wall(self):
+        """Normal stiffness of a disk-wall contact, N/m."""
+        p = self._p
+        return 2.0 * p["emod_t"] if p["mode"] == "deformability" else p["kn_const"]
+
+    def _define_model(self):
+        """Everything a restart file does not hold: pair coefficients, fixes, variables."""
+        p = self._p
+        g = self.generation
+        lines = []
+        if g == 0:
+            lines.append("pair_style granular")
+        lines += self._pair_coeff_commands(self.mu)
+        # no spatial sorting of the atoms: a resumed run then holds them in the order the
+        # uninterrupted one does, and sums over atoms (the wall forces) agree to the bit; a
+        # packing barely rearranges, so the order of the start keeps its locality
+        lines += ["atom_modify sort 0 0.0"]
+        lines += [f"neighbor {_num(p['skin'])} bin", "neigh_modify delay 0 every 1 check yes",
+                  "comm_modify vel yes", f"timestep {_num(self.dt)}",
+                  "fix mnve all nve/sphere disc", "fix m2d all enforce2d"]
+        for w in range(4):
+            lines += [f"variable base{w} internal {_num(self.wall_base[w])}",
+                      f"variable vdt{w} internal {_num(self.wall_vdt[w])}",
+                      f"variable d{w} equal v_base{w}+v_vdt{w}*step"]
+        lines += [f"variable haltstep internal {_num(self.halt_step)}",
+                  "variable halt equal step-v_haltstep"]
+        o = self.wall_origin
+        kw = self.kn_wall
+        wall_model = (f"granular hooke {_num(kw)} 0.0 tangential linear_history "
+                      f"{_num(kw / p['kappa'])} 0.0 {_num(p['wall_friction'])} damping velocity")
+        # plane regions: the disks are on the side the normal points to; a new region ID
+        # per restart makes the wall fixes keep their shear history but drop the region's
+        # stored motion (the displacement variables carry it)
+        planes = [(f"{_num(o[0])} 0 0 1 0 0", "v_d0 NULL NULL"),
+                  (f"{_num(o[1])} 0 0 -1 0 0", "v_d1 NULL NULL"),
+                  (f"0 {_num(o[2])} 0 0 1 0", "NULL v_d2 NULL"),
+                  (f"0 {_num(o[3])} 0 0 -1 0", "NULL v_d3 NULL")]
+        for w, (plane, move) in enumerate(planes):
+            lines += [f"region mreg{w}g{g} plane {plane} side in move {move} units box",
+                      (f"fix {_WALL_FIX[w]} all wall/gran/region {wall_model} region "
+                       f"mreg{w}g{g} contacts")]
+        if p["gravity"] != 0.0:
+            lines.append(f"fix mgrav all gravity {_num(p['gravity'])} vector 0 -1 0")
+        lines += [f"fix mservo all external pf/callback {p['servo_every']} 1",
+                  "fix mhalt all halt 1 v_halt >= 0.0 error continue message no"]
+        if p["damping"] > 0:
+            # the last force fix: it must see the total force
+            lines.append(f"fix mdamp all damping/cundall {_num(p['damping'])} "
+                         f"{_num(p['damping'])}")
+        lines += ["compute mpairs all property/local patom1 patom2 cutoff radius",
+                  "compute mforces all pair/local force p1 p2 cutoff radius",
+                  "thermo_modify lost error"]
+        self._cmd(*lines)
+        # the callback is registered with the C library directly: the module's wrapper
+        # makes numpy arrays of the atoms at every call, which the servo does not need
+        lmp = self._lmp
+        self._callback_ref = lmp.FIX_EXTERNAL_CALLBACK_FUNC(self._servo_callback)
+        lmp.lib.lammps_set_fix_external_callback(lmp.lmp, b"mservo", self._callback_ref, None)
+
+    def _setup_run(self):
+        """``run 0``: LAMMPS's setup, so that forces, wall contacts and the servo are current."""
+        self._run_command(0)
+
+    # ------------------------------------------------------------------ walls
+    def _wall_position(self, step):
+        """(4,) wall coordinates at ``step``, by LAMMPS's expression (see ``wall_base``)."""
+        return self.wall_origin + (self.wall_base + self.wall_vdt * float(step))
+
+    def _set_internal(self, name, value):
+        # the C library directly: the module's wrapper costs several times more, and this
+        # runs at every servo update
+        self._lmp.lib.lammps_set_internal_variable(self._lmp.lmp, name, float(value))
+
+    def _wall_sums(self):
+        """(4,) normal force on each wall and (4,) number of its contacts, over all ranks.
+
+        Summed here from the wall fixes' contact arrays of this rank's disks (read through
+        the C library: this runs at every servo update), then over the ranks.
+        """
+        lib, handle = self._lmp.lib, self._lmp.lmp
+        nlocal = lib.lammps_extract_setting(handle, b"nlocal")
+        v = np.zeros((4, 3))
+        if nlocal > 0:
+            lib.lammps_extract_fix.restype = ctypes.POINTER(ctypes.POINTER(ctypes.c_double))
+            for w in range(4):
+                rows = lib.lammps_extract_fix(handle, _WALL_FIX_B[w], _STYLE_ATOM, _TYPE_ARRAY,
+                                              0, 0)
+                # LAMMPS's per-atom arrays are contiguous rows of 8: in contact, force of
+                # the wall on the disk (x, y, z), contact point, radius
+                a = _view(ctypes.cast(rows[0], ctypes.c_void_p).value, (nlocal, 8))
+                v[w] = a[:, :3].sum(axis=0)
+        if self.n_ranks > 1:
+            from mpi4py import MPI
+            total = np.zeros((4, 3))
+            self.comm.Allreduce(v, total, op=MPI.SUM)
+            v = total
+        force = -(v[:, 1] * _WALL_NX + v[:, 2] * _WALL_NY)
+        return force, v[:, 0].copy()
+
+    def _servo_callback(self, caller, ntimestep, nlocal, tag, x, fext):
+        # called by LAMMPS (fix external) after the forces of a step; an exception cannot
+        # cross the C library, so it is kept and raised when the run returns
+        try:
+            if nlocal > 0:
+                # the fix adds its per-atom force array (contiguous rows): none here
+                ctypes.memset(fext[0], 0, 24 * int(nlocal))
+            self._servo(int(ntimestep))
+        except BaseException as exc:  # noqa: BLE001 - re-raised after the run
+            self._callback_error = exc
+
+    def _servo(self, step):
+        """The built-in engine's wall law after the forces of ``step``; plans the next steps."""
+        force, count = self._wall_sums()
+        if step == self.servo_step:
+            # LAMMPS's setup calls again at a step already done: repeat, do not add twice
+            vint = self.servo_vint_before.tolist()
+        else:
+            vint = self.wall_integral_velocity.tolist()
+            self.servo_vint_before = np.array(vint)
+        self.servo_step = step
+        p = self._p
+        k_every = p["servo_every"]
+        kw = self.kn_wall
+        walls = self._wall_position(step).tolist()
+        height, width = walls[3] - walls[2], walls[1] - walls[0]
+        vmax, gain, t, dt = p["servo_max_velocity"], p["servo_gain"], self.thickness, self.dt
+        # plain floats: numpy scalars would make this loop, run at every update, slow
+        modes, targets = self.wall_mode.tolist(), self.wall_target.tolist()
+        isteps, forces, counts = self.wall_integral_steps.tolist(), force.tolist(), count.tolist()
+        vel = [0.0] * 4
+        for w in range(4):
+            if modes[w] == 0:
+                vel[w] = targets[w]
+                continue
+            length = height if w < 2 else width
+            err = targets[w] - forces[w] / (length * t)
+            stiff = counts[w] * kw
+            if stiff > 0.0:
+                up = gain * length * t / (stiff * dt) * err
+                if isteps[w] > 0.0:
+                    vi = vint[w] + k_every * up / isteps[w]
+                    vint[w] = min(max(vi, -vmax), vmax)
+                u = up + vint[w]
+            else:
+                u = vmax if err > 0.0 else -vmax
+            u = min(max(u, -vmax), vmax)
+            # inward is +x for the left wall, -x for the right, +y bottom, -y top
+            vel[w] = u if w in (0, 2) else -u
+        self.wall_integral_velocity = np.array(vint)
+        self.wall_force = force
+        self.wall_stiffness = count * kw
+        self._set_wall_velocity(vel, step)
+        # the run stops after this step at the earliest (fix halt acts at its end)
+        self._plan_halt(step, step)
+
+    def _set_wall_velocity(self, vel, step):
+        """Walls move at ``vel`` from ``step`` on (displacement re-based where it changes)."""
+        base, old = self.wall_base.tolist(), self.wall_vdt.tolist()
+        for w in range(4):
+            vdt = vel[w] * self.dt
+            if vdt != old[w]:
+                here = base[w] + old[w] * float(step)
+                base[w] = here - vdt * float(step)
+                self._set_internal(_BASE[w], base[w])
+                self._set_internal(_VDT[w], vdt)
+                old[w] = vdt
+        self.wall_base, self.wall_vdt = np.array(base), np.array(old)
+        self.wall_velocity = np.array(vel, np.float64)
+
+    def _plan_halt(self, first, step):
+        """The first step from ``first`` up to the servo update after ``step`` at which the
+        height has reached stop_height; ``fix halt`` ends the run after it."""
+        halt = _NEVER
+        if self.stop_height < 0.0 and self.halt_step == _NEVER:
+            return
+        if self.stop_height >= 0.0:
+            k = self._p["servo_every"]
+            last = (step // k + 1) * k
+            steps = np.arange(first, last + 1, dtype=np.float64)
+            if steps.size:
+                top = self.wall_origin[3] + (self.wall_base[3] + self.wall_vdt[3] * steps)
+                bottom = self.wall_origin[2] + (self.wall_base[2] + self.wall_vdt[2] * steps)
+                hit = np.flatnonzero(top - bottom <= self.stop_height)
+                if hit.size:
+                    halt = float(steps[hit[0]])
+        self.halt_step = halt
+        self._set_internal(b"haltstep", halt)
+
+    def set_walls(self, modes, targets, integral_steps=None):
+        """Choose how each wall moves (as :meth:`mesoloop.dem.DEMSystem.set_walls`).
+
+        The servo law is applied at once to the forces of the current state, so the walls'
+        next step follows the new modes, as in the built-in engine.
+        """
+        if len(modes) != 4 or len(targets) != 4:
+            raise InputError("need 4 modes and 4 targets (left, right, bottom, top)", "set_walls")
+        for m in modes:
+            if m not in ("velocity", "servo"):
+                raise InputError(f"wall mode must be 'velocity' or 'servo', got {m!r}", "set_walls")
+        steps = np.zeros(4) if integral_steps is None else np.array(integral_steps, np.float64)
+        if steps.shape != (4,) or np.any(steps < 0) or not np.all(np.isfinite(steps)):
+            raise InputError("need 4 non-negative integral times (steps)", "set_walls")
+        self.wall_mode = np.array([0 if m == "velocity" else 1 for m in modes], np.int64)
+        self.wall_target = np.array(targets, dtype=np.float64)
+        self.wall_integral_steps = steps
+        self.wall_integral_velocity = np.zeros(4)
+        # the decision for the next step, from the forces of this one
+        self.servo_step = -1
+        self._servo(self.step_count)
+
+    def set_radius(self, radius):
+        """Give the disks new radii (masses stay; LAMMPS's moment of inertia follows the radius).
+
+        In the deformability mode the stiffness types are kept when the radii are those of
+        the types times one factor (the radius growth), and redrawn otherwise with the same
+        number of types (an :class:`InputError` if the error then exceeds ``kn_tolerance``).
+        """
+        rad = np.array(radius, dtype=np.float64)
+        if rad.shape != (self.n,) or not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+            raise InputError(f"must be {self.n} positive finite radii", "radius")
+        if self._p["mode"] == "deformability":
+            ratio = rad / self.type_radius
+            if np.ptp(ratio) > 1e-12 * ratio.mean():
+                nt = self.kn_table.shape[0]
+                types, table, worst = stiffness_types(rad, n_types=nt)
+                if worst >= self._p["kn_tolerance"]:
+                    raise InputError(f"these radii need more than the {nt} stiffness types made "
+                                     f"at the start (error {worst:.2%})", "radius")
+                self.types, self.kn_table, self.kn_max_error = types, table, float(worst)
+                self.type_radius = rad.copy()
+                self._scatter("type", self.types + 1)
+                self._cmd(*self._pair_coeff_commands(self.mu))
+        self._scatter("radius", rad)
+        self.radius = rad
+        # the neighbour cut-offs follow the radii: LAMMPS's full setup before the next step
+        self._needs_init = True
+        # LAMMPS's setup calls the servo again at this step, with the new contacts; it
+        # repeats the step's update from the integral parts before it (see _servo)
+        self._setup_run()
+
+    # ------------------------------------------------------------------ stepping
+    def _run_command(self, n_steps):
+        pre = "yes" if self._needs_init else "no"
+        self._callback_error = None
+        before = self._lmp.extract_global("ntimestep")
+        try:
+            self._lmp.command(f"run {int(n_steps)} pre {pre} post no")
+        except Exception as exc:
+            after = int(self._lmp.extract_global("ntimestep"))
+            raise BlowUpError(f"LAMMPS stopped at step {after}: {exc}", after) from None
+        if self._callback_error is not None:
+            raise self._callback_error
+        self._needs_init = False
+        after = int(self._lmp.extract_global("ntimestep"))
+        self.step_count = after
+        self.walls = self._wall_position(after)
+        self._gather_state()
+        return after - int(before)
+
+    def run(self, n_steps, *, friction=None, stop_height=-1.0):
+        """Advance up to ``n_steps`` steps (see :meth:`mesoloop.dem.interface.Engine.run`).
+
+        ``friction`` changes the disk-disk Coulomb coefficient through ``pair_coeff`` (the
+        shear histories are kept). A blow-up is seen at the end of the call (a non-finite
+        position, or a centre beyond a wall) or when LAMMPS loses a disk out of its box.
+        """
+        mu = self.mu if friction is None else float(friction)
+        if mu != self.mu:
+            self.mu = mu
+            self._cmd(*self._pair_coeff_commands(mu))
+            self._needs_init = True
+        self.stop_height = float(stop_height)
+        if int(n_steps) <= 0:
+            return 0
+        self._plan_halt(self.step_count + 1, self.step_count)
+        done = self._run_command(n_steps)
+        self._check_bad()
+        self._keep_box()
+        return done
+
+    def _check_bad(self):
+        pos, w = self.position, self.walls
+        finite = np.isfinite(pos).all(axis=1) & np.isfinite(self.omega)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite)[0])
+            raise BlowUpError(f"disk {i} has a non-finite position or rotation at step "
+                              f"{self.step_count}", self.step_count)
+        out = (pos[:, 0] < w[0]) | (pos[:, 0] > w[1]) | (pos[:, 1] < w[2]) | (pos[:, 1] > w[3])
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            raise BlowUpError(f"disk {i} left the box at step {self.step_count} (centre "
+                              f"{pos[i].tolist()}, walls {w.tolist()})", self.step_count)
+
+    def _keep_box(self):
+        """Widen LAMMPS's box when a wall has come within a quarter of the margin of it."""
+        w, b = self.walls, self.box
+        margin = max(0.5 * max(w[1] - w[0], w[3] - w[2]), 20.0 * float(self.radius.max()))
+        near = min(w[0] - b[0], b[1] - w[1], w[2] - b[2], b[3] - w[3])
+        if near > 0.25 * margin:
+            return
+        self.box = np.array([min(b[0], w[0] - margin), max(b[1], w[1] + margin),
+                             min(b[2], w[2] - margin), max(b[3], w[3] + margin)])
+        nb = self.box
+        self._cmd(f"change_box all x final {_num(nb[0])} {_num(nb[1])} y final {_num(nb[2])} "
+                  f"{_num(nb[3])} units box")
+        self._needs_init = True
+
+    # ------------------------------------------------------------------ gathering
+    def _gather_local(self, arrays):
+        """Concatenate per-rank arrays (a list of ndarrays) over the ranks, on every rank."""
+        if self.n_ranks == 1:
+            return arrays
+        parts = self.comm.allgather(arrays)
+        return [np.concatenate([p[k] for p in parts]) for k in range(len(arrays))]
+
+    def _gather_state(self):
+        """Positions, velocities and spins of every disk, by index, on every rank."""
+        np_ = self._lmp.numpy
+        nlocal = int(self._lmp.extract_global("nlocal"))
+        tag = np.array(np_.extract_atom("id")[:nlocal], np.int64)
+        x = np.array(np_.extract_atom("x")[:nlocal, :2])
+        v = np.array(np_.extract_atom("v")[:nlocal, :2])
+        w = np.array(np_.extract_atom("omega")[:nlocal, 2])
+        tag, x, v, w = self._gather_local([tag, x, v, w])
+        idx = tag - 1
+        self.position = np.empty((self.n, 2))
+        self.velocity = np.empty((self.n, 2))
+        self.omega = np.empty(self.n)
+        self.position[idx] = x
+        self.velocity[idx] = v
+        self.omega[idx] = w
+
+    # ------------------------------------------------------------------ measuring
+    def pair_kn(self, i, j):
+        """(M,) normal stiffness of the disk pairs ``(i, j)`` as LAMMPS uses it, N/m."""
+        p = self._p
+        base = p["emod_t"] if p["mode"] == "deformability" else p["kn_const"]
+        return base * self.kn_table[self.types[i], self.types[j]]
+
+    def measure(self, friction=None):
+        """A :class:`Measurement` of the current state, on every rank (collective).
+
+        Disk-disk contacts come from ``compute property/local patom1 patom2`` and ``compute
+        pair/local force p1 p2`` (normal force and the shear force vector of LAMMPS's own
+        contact law, with the stored history), wall contacts from the wall fixes' contact
+        arrays; sums and the Love stress as the built-in engine forms them. ``friction`` clips
+        the shear forces further (LAMMPS has clipped them to its own coefficient already).
+        """
+        mu = self.mu if friction is None else float(friction)
+        if self._needs_init:
+            self._setup_run()
+        np_ = self._lmp.numpy
+        ids = np_.extract_compute("mpairs", _STYLE_LOCAL, _TYPE_ARRAY)
+        frc = np_.extract_compute("mforces", _STYLE_LOCAL, _TYPE_ARRAY)
+        ids = np.zeros((0, 2)) if ids is None else np.array(ids).reshape(-1, 2)
+        frc = np.zeros((0, 3)) if frc is None else np.array(frc).reshape(-1, 3)
+        nlocal = int(self._lmp.extract_global("nlocal"))
+        tag = np.array(np_.extract_atom("id")[:nlocal], np.int64)
+        wall = []
+        for f in _WALL_FIX:
+            a = np_.extract_fix(f, _STYLE_ATOM, _TYPE_ARRAY) if nlocal else None
+            wall.append(np.zeros((0, 3)) if a is None else np.array(a[:nlocal, :3]))
+        ids, frc, tag, *wall = self._gather_local([ids, frc, tag, *wall])
+        pos, vel, om, rad = self.position, self.velocity, self.omega, self.radius
+        # disk-disk: i < j, touching (centre distance below the radius sum, as ours)
+        i = ids[:, 0].astype(np.int64) - 1
+        j = ids[:, 1].astype(np.int64) - 1
+        swap = i > j
+        i, j = np.where(swap, j, i), np.where(swap, i, j)
+        # the shear force vector is the force of atom patom2 on patom1; swapping i and j
+        # flips both the force and the tangent, so the scalar along t is the same
+        fsv = frc[:, 1:3] * np.where(swap, -1.0, 1.0)[:, None]
+        d = pos[j] - pos[i]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        touch = dist < rad[i] + rad[j]
+        i, j, d, dist = i[touch], j[touch], d[touch], dist[touch]
+        fn, fsv = frc[touch, 0], fsv[touch]
+        order = np.lexsort((j, i))
+        i, j, d, dist, fn, fsv = i[order], j[order], d[order], dist[order], fn[order], fsv[order]
+        nx, ny = d[:, 0] / dist, d[:, 1] / dist
+        fs = -fsv[:, 0] * ny + fsv[:, 1] * nx
+        fs = np.clip(fs, -mu * fn, mu * fn)
+        kn = self.pair_kn(i, j)
+        ov = rad[i] + rad[j] - dist
+        # force of j on i, and the Love stress's branch from i to j (compression positive)
+        fxi = -fn * nx - fs * ny
+        fyi = -fn * ny + fs * nx
+        net = np.zeros((self.n, 2))
+        np.add.at(net[:, 0], i, fxi)
+        np.add.at(net[:, 1], i, fyi)
+        np.add.at(net[:, 0], j, -fxi)
+        np.add.at(net[:, 1], j, -fyi)
+        love = -np.array([[np.sum(d[:, 0] * fxi), np.sum(d[:, 0] * fyi)],
+                          [np.sum(d[:, 1] * fxi), np.sum(d[:, 1] * fyi)]])
+        ks = kn / self._p["kappa"]
+        elastic = float(np.sum(0.5 * kn * ov * ov) + np.sum(0.5 * fs * fs / ks))
+        sum_fc = float(np.sum(np.hypot(fn, fs)))
+        # disk-wall contacts from the wall fixes (force of the wall on the disk)
+        w_rows, w_fn, w_fs = [], [], []
+        wall_force = np.zeros(4)
+        kw = self.kn_wall
+        idx = tag - 1
+        for w in range(4):
+            a = np.zeros((self.n, 3))
+            a[idx] = wall[w]
+            who = np.flatnonzero(a[:, 0] > 0.5)
+            nwx, nwy = _WALL_NX[w], _WALL_NY[w]
+            fx, fy = a[who, 1], a[who, 2]
+            fnw = -(fx * nwx + fy * nwy)
+            fsw = fx * (-nwy) + fy * nwx
+            lim = self._p["wall_friction"] * fnw
+            fsw = np.clip(fsw, -lim, lim)
+            fxi = -fnw * nwx - fsw * nwy
+            fyi = -fnw * nwy + fsw * nwx
+            np.add.at(net[:, 0], who, fxi)
+            np.add.at(net[:, 1], who, fyi)
+            ovw = fnw / kw
+            arm = rad[who] - ovw
+            lx, ly = arm * nwx, arm * nwy
+            love -= np.array([[np.sum(lx * fxi), np.sum(lx * fyi)],
+                              [np.sum(ly * fxi), np.sum(ly * fyi)]])
+            ksw = kw / self._p["kappa"]
+            elastic += float(np.sum(0.5 * kw * ovw * ovw) + np.sum(0.5 * fsw * fsw / ksw))
+            sum_fc += float(np.sum(np.hypot(fnw, fsw)))
+            wall_force[w] = float(np.sum(fnw))
+            w_rows.append(np.stack([who, np.full(who.size, w)], axis=1))
+            w_fn.append(fnw)
+            w_fs.append(fsw)
+        wpairs = np.concatenate(w_rows).astype(np.int64)
+        wfn, wfs = np.concatenate(w_fn), np.concatenate(w_fs)
+        order = np.lexsort((wpairs[:, 1], wpairs[:, 0]))
+        wpairs, wfn, wfs = wpairs[order], wfn[order], wfs[order]
+        net[:, 1] -= self.mass * self._p["gravity"]
+        inertia = 0.5 * self.mass * rad**2
+        kinetic = float(0.5 * np.sum(self.mass * np.sum(vel * vel, axis=1))
+                        + 0.5 * np.sum(inertia * om * om))
+        n_cont = i.size + wpairs.shape[0]
+        sum_net = float(np.sum(np.hypot(net[:, 0], net[:, 1])))
+        ratio = (sum_net / self.n) / (sum_fc / n_cont) if n_cont > 0 and sum_fc > 0 else math.inf
+        wl = self.walls
+        width, height = wl[1] - wl[0], wl[3] - wl[2]
+        lengths = np.array([height, height, width, width]) * self.thickness
+        love = love / (width * height * self.thickness)
+        love = 0.5 * (love + love.T)
+        pairs = np.stack([i, j], axis=1).astype(np.int64)
+        return Measurement(
+            contacts=pairs, normal_force=fn, shear_force=fs, wall_contacts=wpairs,
+            wall_normal_force=wfn, wall_shear_force=wfs, wall_force=wall_force,
+            wall_stress=wall_force / lengths, love=love, kinetic_energy=kinetic,
+            elastic_energy=elastic, unbalanced_ratio=float(ratio),
+            coordination_number=2.0 * pairs.shape[0] / self.n,
+            n_rattlers=int(rattler_mask(pairs, self.n).sum()))
+
+    # ------------------------------------------------------------------ checkpoints
+    _ARRAYS = ("radius", "mass", "walls", "wall_origin", "wall_mode", "wall_target",
+               "wall_integral_steps", "wall_integral_velocity", "wall_velocity", "wall_force",
+               "wall_stiffness", "wall_base", "wall_vdt", "servo_vint_before",
+               "types", "kn_table", "type_radius", "box")
+    _SCALARS = ("step_count", "mu", "stop_height", "halt_step", "servo_step", "generation",
+                "kn_max_error")
+
+    def state_dict(self):
+        """The run's state as numpy arrays: LAMMPS's restart file and the Python side.
+
+        ``restart`` (uint8) holds the bytes of ``write_restart`` (disks, velocities, shear
+        histories of the pairs and the walls, step); the rest is the servo, the walls'
+        motion and the parameters. Collective: every rank calls it; the dict is complete on
+        every rank. The run continues with LAMMPS's full setup after a checkpoint (as a
+        resumed one does), so an uninterrupted run and a resumed one take the same steps.
+        """
+        path = None
+        tmp = None
+        if self.rank == 0:
+            tmp = tempfile.mkdtemp(prefix="mesoloop-lammps-")
+            path = os.path.join(tmp, "state.restart")
+        if self.n_ranks > 1:
+            path = self.comm.bcast(path, root=0)
+        try:
+            self._cmd(f"write_restart {path}")
+            data = None
+            if self.rank == 0:
+                with open(path, "rb") as fh:
+                    data = np.frombuffer(fh.read(), np.uint8).copy()
+            if self.n_ranks > 1:
+                data = self.comm.bcast(data, root=0)
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        # write_restart redistributes the atoms: the next run starts with a full setup
+        self._needs_init = True
+        out = {"restart": data, "engine": np.array("lammps")}
+        out.update({f"a_{k}": np.array(getattr(self, k)) for k in self._ARRAYS})
+        out.update({f"s_{k}": np.array(getattr(self, k)) for k in self._SCALARS})
+        out.update({f"p_{k}": np.array(v) for k, v in self._p.items()})
+        return out
+
+    @classmethod
+    def from_state_dict(cls, state, comm=None):
+        """The engine :meth:`state_dict` was taken from, on the ranks of ``comm``.
+
+        Any number of ranks may resume a state written by any other number.
+        """
+        self = cls.__new__(cls)
+        p = {}
+        for key in state:
+            if key.startswith("p_"):
+                p[key[2:]] = state[key].item()
+        self._p = p
+        self._init_python_side()
+        for k in cls._ARRAYS:
+            setattr(self, k, np.array(state[f"a_{k}"]))
+        for k in cls._SCALARS:
+            setattr(self, k, state[f"s_{k}"].item())
+        self.step_count = int(self.step_count)
+        self.servo_step = int(self.servo_step)
+        self.generation = int(self.generation) + 1
+        self._open(comm)
+        path = tmp = None
+        if self.rank == 0:
+            tmp = tempfile.mkdtemp(prefix="mesoloop-lammps-")
+            path = os.path.join(tmp, "state.restart")
+            with open(path, "wb") as fh:
+                fh.write(np.asarray(state["restart"], np.uint8).tobytes())
+        if self.n_ranks > 1:
+            path = self.comm.bcast(path, root=0)
+        try:
+            self._cmd("atom_modify map array", f"read_restart {path}")
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        self._define_model()
+        self._needs_init = True
+        self._setup_run()
+        return self
+
+    def close(self):
+        """Release the LAMMPS instance; idempotent."""
+        if self._lmp is not None:
+            self._lmp.close()
+            self._lmp = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+# ---------------------------------------------------------------------------- checks
+def _check_geometry(position, radius, walls):
+    pos = np.array(position, dtype=np.float64, order="C")
+    rad = np.array(radius, dtype=np.float64)
+    wl = np.array(walls, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2:
+        raise InputError(f"must have shape (N, 2), got {pos.shape}", "position")
+    n = pos.shape[0]
+    if rad.shape != (n,):
+        raise InputError(f"must have shape ({n},), got {rad.shape}", "radius")
+    if n < 1:
+        raise InputError("at least one disk is needed", "position")
+    if not np.all(np.isfinite(pos)):
+        raise InputError("has non-finite values", "position")
+    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+        raise InputError("every radius must be positive and finite", "radius")
+    if wl.shape != (4,) or not np.all(np.isfinite(wl)):
+        raise InputError("must be 4 finite numbers x_left, x_right, y_bottom, y_top", "walls")
+    if wl[1] <= wl[0] or wl[3] <= wl[2]:
+        raise InputError(f"must have x_left < x_right and y_bottom < y_top, got {wl}", "walls")
+    inside = ((pos[:, 0] > wl[0]) & (pos[:, 0] < wl[1])
+              & (pos[:, 1] > wl[2]) & (pos[:, 1] < wl[3]))
+    if not inside.all():
+        first = int(np.flatnonzero(~inside)[0])
+        raise InputError(f"disk {first} has its centre outside the walls", "position")
+    return pos, rad, wl
+
+
+def _check_parameters(*, density, thickness, stiffness_mode, effective_modulus, kn,
+                      stiffness_ratio, friction, wall_friction, damping):
+    for name, value in (("density", density), ("thickness", thickness),
+                        ("effective_modulus", effective_modulus), ("kn", kn),
+                        ("stiffness_ratio", stiffness_ratio)):
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"must be positive, got {value}", name)
+    for name, value in (("friction", friction), ("wall_friction", wall_friction)):
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(f"must not be below 0, got {value}", name)
+    if not 0 <= damping < 1:
+        raise InputError(f"must be in [0, 1), got {damping}", "damping")
+    if stiffness_mode not in ("deformability", "constant"):
+        raise InputError(f"must be 'deformability' or 'constant', got {stiffness_mode!r}",
+                         "stiffness_mode")
