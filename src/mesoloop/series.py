@@ -1,0 +1,178 @@
+"""The study on the user's own data: a time series of frames -> ``OUT/indexes.csv``.
+
+:func:`analyse_series` takes the frames of any format of :mod:`mesoloop.network.formats`
+(a multi-frame dump, one file per frame given as a glob, a step-indexed pair of tables),
+and writes the same folder a mesoloop run has after ``mesoloop analyse``, so that
+``mesoloop report OUT`` gives the statistics and the report without a DEM history::
+
+    OUT/snapshots/NNNNN.npz    one snapshot per frame (rundir.write_snapshot), the frame's
+                               step, time, macro values and periodic cell with it
+    OUT/snapshots/index.csv    file, step, time, axial_strain, volumetric_strain, q
+    OUT/loops/NNNNN_graph.csv, OUT/images/NNNNN.png, OUT/loops/NNNNN_image.csv
+    OUT/indexes.csv            one row per frame and method, the columns of a run's
+                               indexes.csv plus ``step`` and ``time``
+    OUT/indexes.json           provenance (format, inputs, macro table)
+
+The macro-mechanical columns (``axial_strain``, ``volumetric_strain``, ``q``, in the
+project's conventions: fractions, compression positive, dilation positive, Pa) come from
+the user's CSV, joined by ``step``.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import rundir
+from ._io import write_csv
+from ._progress import progress_bar
+from .errors import InputError
+
+__all__ = ["analyse_series", "read_macro_table"]
+
+_MACRO = rundir.MACRO_COLUMNS
+
+
+def read_macro_table(path):
+    """Read the user's macro-mechanical table.
+
+    Parameters
+    ----------
+    path : path
+        CSV with a header, a ``step`` column (integers, each step once) and any of
+        ``axial_strain``, ``volumetric_strain`` (fractions) and ``q`` (Pa); other columns
+        are ignored.
+
+    Returns
+    -------
+    dict of int to dict
+        ``{step: {column: value}}`` for the macro columns present.
+    """
+    from ._tables import read_table
+
+    frame = read_table(path, required=("step",), integer=("step",), numeric=_MACRO,
+                       what="macro table")
+    cols = [c for c in _MACRO if c in frame.columns]
+    if not cols:
+        raise InputError(f"has none of the macro columns {', '.join(_MACRO)}", path)
+    steps = frame["step"].to_numpy(dtype=np.int64)
+    uniq, counts = np.unique(steps, return_counts=True)
+    if (counts > 1).any():
+        raise InputError(f"step {uniq[counts > 1][0]} is given more than once", path)
+    values = frame[cols].to_numpy(dtype=np.float64)
+    return {int(s): dict(zip(cols, map(float, v))) for s, v in zip(steps, values)}
+
+
+def _snapshot_arrays(net, macro_row):
+    # the schema stores each contact as i < j; swapping a pair flips both n and the force
+    # of one on the other, so the shear force keeps its sign
+    arrays = {"position": net.positions, "radius": net.radii,
+              "contacts": np.sort(net.contacts, axis=1),
+              "step": np.int64(net.meta["step"])}
+    if net.cell is not None:
+        arrays["cell"] = np.asarray(net.cell, np.float64)
+        arrays["shear_shift"] = np.float64(net.shear_shift)
+    for name in ("normal_force", "shear_force"):
+        if getattr(net, name) is not None:
+            arrays[name] = getattr(net, name)
+    if net.meta.get("time") is not None:
+        arrays["time"] = np.float64(net.meta["time"])
+    for key, value in macro_row.items():
+        arrays[key] = np.float64(value)
+    return arrays
+
+
+def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
+                   progress=False, *, px_per_diameter=20.0, line_width=2.0, **options):
+    """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
+
+    Parameters
+    ----------
+    fmt : str
+        A format of :data:`mesoloop.network.formats.FORMATS`.
+    inputs : sequence of path or glob pattern
+        The format's inputs (see :func:`mesoloop.network.formats.read_frame`).
+    out : path
+        A new or empty folder.
+    macro : path, optional
+        The user's macro table (:func:`read_macro_table`), joined to the frames by step:
+        every frame's step must be in it, and the frames' steps must then be distinct.
+    jobs : int, optional
+        Processes on this machine (default: all cores this process may use).
+    dask : str or distributed.Client, optional
+        Send the frames to this ``dask.distributed`` scheduler instead.
+    images : bool
+        Also render each frame and recognise its loops from the image.
+    progress : bool
+        Progress bars on stderr.
+    px_per_diameter, line_width : float
+        Rendering scale and line width of the images.
+    **options
+        The format's reader options (e.g. ``layout=`` for LIGGGHTS).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The table written to ``OUT/indexes.csv``: the columns of a run's, with ``step``
+        and ``time`` after the macro columns; sorted by frame, then method.
+
+    Raises
+    ------
+    InputError
+        A malformed input or macro table, a frame whose step the macro table lacks, an
+        ``OUT`` that holds other files: nothing is written. A frame whose analysis fails
+        is named and ``indexes.csv`` is not written.
+    """
+    from .network.formats import iter_frames, list_frames
+    from .pipeline import default_jobs
+
+    out = Path(out)
+    jobs = default_jobs() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise InputError(f"must be at least 1, got {jobs}", "jobs")
+    frames = list_frames(fmt, inputs, **options)
+    if not frames:
+        raise InputError("hold no frame", " ".join(map(str, inputs)))
+    table = read_macro_table(macro) if macro is not None else None
+    if table is not None:
+        steps = [f.step for f in frames]
+        dup = sorted({s for s in steps if steps.count(s) > 1})
+        if dup:
+            raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
+                             "inputs, so the macro table cannot be joined by step", macro)
+        missing = [s for s in steps if s not in table]
+        if missing:
+            more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
+            raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    # every frame is read before anything is written, so that bad input leaves no files
+    nets = []
+    bar = progress_bar(total=len(frames), desc="frames", unit="frame", enabled=progress)
+    try:
+        for _, net in iter_frames(fmt, inputs, **options):
+            nets.append(net)
+            bar.update(1)
+    finally:
+        bar.close()
+    rundir.check_new_run(out)
+    from .pipeline import analyse_run
+
+    with rundir.RunLock(out, "analyse"):
+        paths, index_rows = [], []
+        for k, net in enumerate(nets):
+            row = table[net.meta["step"]] if table is not None else {}
+            path = rundir.snapshot_path(out, k)
+            rundir.write_snapshot(path, _snapshot_arrays(net, row))
+            paths.append(path)
+            index_rows.append({"file": path.name, "step": net.meta["step"],
+                               "time": np.nan if net.meta.get("time") is None
+                               else net.meta["time"],
+                               **{c: row.get(c, np.nan) for c in _MACRO}})
+        write_csv(out / rundir.SNAPSHOT_INDEX,
+                  pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+        # the frames are now a run's snapshots: the run's own analysis does the rest
+        return analyse_run(out, images=images, px_per_diameter=px_per_diameter,
+                           line_width=line_width, progress=progress, jobs=jobs, dask=dask,
+                           scalars=("step", "time"), provenance_extra=dict(
+                               format=str(fmt), inputs=[str(p) for p in inputs],
+                               macro=None if macro is None else str(macro),
+                               options={k: str(v) for k, v in options.items()}))
