@@ -50,5 +50,30 @@ def test_history_only(tmp_path):
                   "sigma1_bottom": 2e4 + 3e4 * e}).to_csv(tmp_path / "history.csv",
                                                           index=False)
     (tmp_path / "config.toml").write_text("[servo]\nconfining_stress = 20000.0\n")
-    page = write_report(tmp_path).read_text()
+    # a study's report needs the loops: without indexes.csv it is refused, not half drawn
+    with pytest.raises(InputError, match="has no indexes.csv"):
+        write_report(tmp_path)
+    assert not (tmp_path / "report.html").exists()
+    page = write_report(tmp_path, partial=True).read_text()
     assert "fig12.png" in page and "quasi_static.png" in page
+
+
+def _history_with(tmp_path, column, values):
+    e = np.linspace(0, 0.02, 5)
+    frame = pd.DataFrame({"axial_strain": e, "volumetric_strain": 0.1 * e, "q": 4e5 * e,
+                          "stage": "biaxial", "sigma1": 2e4 + 4e5 * e, "sigma3": 2e4,
+                          "sigma1_bottom": 2e4 + 3e5 * e})
+    frame[column] = values
+    frame.to_csv(tmp_path / "history.csv", index=False)
+
+
+def test_later_history_columns_may_be_nan_not_text(tmp_path):
+    # a fabric with no contact is NaN: drawn as a gap, not refused
+    _history_with(tmp_path, "fabric_anisotropy", [0.1, np.nan, 0.2, 0.3, 0.25])
+    page = write_report(tmp_path, partial=True).read_text()
+    assert "field.png" in page
+    _history_with(tmp_path, "fabric_anisotropy", ["0.1", "abc", "0.2", "0.3", "0.25"])
+    with pytest.raises(InputError, match="'fabric_anisotropy' has the non-numeric value") \
+            as info:
+        write_report(tmp_path, partial=True)
+    assert "history.csv" in str(info.value)

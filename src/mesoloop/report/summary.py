@@ -1,0 +1,241 @@
+"""What the report's summary says about a run, read from its result files.
+
+Each function takes what the other stages wrote (``config.toml``, ``history.csv``,
+``indexes.csv``, the provenance in ``indexes.json`` and ``stats/*.json``, the files' times)
+and returns plain values and sentences; nothing of a stage is redone here.
+"""
+
+import math
+import re
+import tomllib
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from .. import rundir
+from ..config import PRESETS, preset, to_dict
+
+__all__ = [
+    "QUASI_STATIC_RATIO",
+    "loading",
+    "peak",
+    "quasi_static_verdict",
+    "residual",
+    "run_config",
+    "stage_times",
+    "versions",
+]
+
+#: Bottom over top wall stress from which the loading counts as quasi-static: in a
+#: quasi-static test both ends carry the same axial stress; the design notes report 0.39 at
+#: the paper's 0.05 m/s and 0.86 at 0.005 m/s on 2,000 disks.
+QUASI_STATIC_RATIO = 0.95
+#: Below this the loading is called far from quasi-static.
+FAR_RATIO = 0.8
+#: The packages a run's numbers depend on, for the summary's list of versions.
+_DEPENDENCIES = ("numpy", "scipy", "numba", "pandas", "statsmodels", "scikit-image",
+                 "pillow", "matplotlib", "lammps")
+
+
+def run_config(run):
+    """The run's parameters, engine and preset, compared with the paper's preset.
+
+    Returns
+    -------
+    dict or None
+        ``None`` without a readable ``config.toml``; else ``values`` (nested dicts),
+        ``engine`` (from the file's header, or None), ``started_from`` (a packing's path, or
+        None), ``preset`` (the preset the parameters equal, else None), ``closest`` (the
+        presets with the fewest differences, ``closest_differences``) and ``differences``: ``(name, this run,
+        paper)`` for each parameter that differs from the paper preset.
+    """
+    path = Path(run) / rundir.CONFIG
+    if not path.is_file():
+        return None
+    try:
+        text = path.read_text(encoding="utf-8")
+        values = tomllib.loads(text)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    engine = re.search(r"^#\s*engine:\s*(\S+)", text, re.MULTILINE)
+    started = re.search(r"^#\s*started from the packing of (.+)$", text, re.MULTILINE)
+
+    def diff(reference):
+        return [(f"{s}.{k}", values.get(s, {}).get(k), v) for s, table in reference.items()
+                for k, v in table.items() if values.get(s, {}).get(k) != v]
+
+    by_preset = {name: diff(to_dict(preset(name))) for name in PRESETS}
+    fewest = min(len(d) for d in by_preset.values())
+    closest = [n for n in PRESETS if len(by_preset[n]) == fewest]
+    return {"values": values, "engine": engine.group(1) if engine else None,
+            "started_from": started.group(1).strip() if started else None,
+            "preset": closest[0] if fewest == 0 else None, "closest": closest,
+            "closest_differences": fewest, "differences": by_preset["paper"]}
+
+
+def versions(run):
+    """mesoloop's version that made each result, and the dependencies' versions now.
+
+    Returns
+    -------
+    made_by : dict of str to str
+        File -> the mesoloop version in its provenance (``indexes.json``, the statistics).
+    installed : dict of str to str
+        Package -> version installed where the report is drawn (mesoloop first).
+    """
+    import json
+
+    from .. import __version__
+
+    made_by = {}
+    for name in (rundir.INDEXES_META, rundir.PCA, rundir.REGRESSION):
+        path = Path(run) / name
+        try:
+            v = json.loads(path.read_text()).get("mesoloop_version")
+        except (OSError, ValueError, AttributeError):
+            v = None
+        if not v:
+            try:
+                v = json.loads(path.read_text())["provenance"]["mesoloop_version"]
+            except (OSError, ValueError, KeyError, TypeError):
+                v = None
+        if v:
+            made_by[name] = v
+    installed = {"mesoloop": __version__}
+    for dep in _DEPENDENCIES:
+        try:
+            installed[dep] = metadata.version(dep)
+        except metadata.PackageNotFoundError:
+            continue
+    return made_by, installed
+
+
+def _mtime(path):
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return None
+
+
+def stage_times(run, history):
+    """How long each stage took, as far as the files tell.
+
+    The run records no wall-clock times of its stages; the files' modification times bound
+    them (the simulation from the parameter file, written as it starts, to the last write
+    of the history; the analysis to the index table; the statistics to their summaries). A
+    resumed or copied run breaks these bounds, which the sentences say.
+
+    Returns
+    -------
+    list of (str, str)
+        Stage and what is known of its duration.
+    """
+    run = Path(run)
+    out = []
+    t_conf, t_hist = _mtime(run / rundir.CONFIG), _mtime(run / rundir.HISTORY)
+    t_index = _mtime(run / rundir.INDEXES)
+    t_stats = max((t for t in (_mtime(run / rundir.PCA), _mtime(run / rundir.REGRESSION))
+                   if t is not None), default=None)
+    sim = "not known"
+    if t_conf is not None and t_hist is not None and t_hist >= t_conf:
+        sim = f"about {_duration(t_hist - t_conf)} (file times)"
+    if history is not None and len(history) and {"step", "time"} <= set(history.columns):
+        last = history.iloc[-1]
+        sim += f"; {int(last['step']):,} steps, {float(last['time']):.4g} s simulated"
+    out.append(("DEM simulation", sim))
+    ana = "not known"
+    if t_index is not None and t_hist is not None and t_index >= t_hist:
+        ana = f"at most {_duration(t_index - t_hist)} (file times)"
+    out.append(("loops and indexes", ana))
+    st = "not known"
+    if t_stats is not None and t_index is not None and t_stats >= t_index:
+        st = f"at most {_duration(t_stats - t_index)} (file times)"
+    out.append(("statistics", st))
+    return out
+
+
+def _duration(seconds):
+    seconds = float(seconds)
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    return f"{int(seconds // 60)} min {seconds % 60:02.0f} s"
+
+
+def loading(history):
+    """The loading stage of a history: the last isotropic row (axial strain 0, the state the
+    loading starts from) and the biaxial rows after it."""
+    from .figures import _loading
+
+    return _loading(history)
+
+
+def _stress_ratio(h):
+    return np.asarray(h["q"], float) / np.asarray(h["sigma3"], float)
+
+
+def peak(history):
+    """The peak of q / sigma3 over the loading: ``(row, q / sigma3)``, or None."""
+    h = loading(history)
+    if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
+        return None
+    ratio = _stress_ratio(h)
+    if not np.isfinite(ratio).any():
+        return None
+    k = int(np.nanargmax(ratio))
+    return h.iloc[k], float(ratio[k])
+
+
+#: Share of the loading's strain range, at its end, whose rows make the residual state.
+RESIDUAL_SHARE = 0.1
+
+
+def residual(history):
+    """The residual state: the rows of the last :data:`RESIDUAL_SHARE` of the loading's
+    strain range (at least the last row). Returns ``(rows, q / sigma3 of each)`` or None."""
+    h = loading(history)
+    if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
+        return None
+    e = np.asarray(h["axial_strain"], float)
+    rows = h[e >= e.max() - RESIDUAL_SHARE * (e.max() - e.min())]
+    return rows, _stress_ratio(rows)
+
+
+def quasi_static_verdict(history):
+    """One sentence on how far from quasi-static the loading was, with its numbers.
+
+    The numbers: over the loading rows past the first (at axial strain 0 both walls carry
+    sigma0), the median of the bottom wall's axial stress over the top wall's, and of the
+    sample-average (Love) axial stress over the top wall's.
+
+    Returns
+    -------
+    sentence : str or None
+        None where the history has no bottom-wall stress.
+    ratio_bottom, ratio_love : float
+    """
+    h = loading(history)
+    if h is None or len(h) < 2 or "sigma1_bottom" not in h or "sigma1" not in h:
+        return None, math.nan, math.nan
+    h = h.iloc[1:]
+    top = np.asarray(h["sigma1"], float)
+    ok = top > 0
+    rb = float(np.median(np.asarray(h["sigma1_bottom"], float)[ok] / top[ok])) \
+        if ok.any() else math.nan
+    rl = math.nan
+    if "love_yy" in h and ok.any():
+        rl = float(np.median(np.asarray(h["love_yy"], float)[ok] / top[ok]))
+    if not math.isfinite(rb):
+        return None, rb, rl
+    if abs(rb - 1) <= 1 - QUASI_STATIC_RATIO:
+        word = "quasi-static"
+    elif rb >= FAR_RATIO:
+        word = "close to quasi-static, not quite"
+    else:
+        word = "far from quasi-static"
+    love = (f", and the sample-average (Love) axial stress {rl:.2f} of it" if
+            math.isfinite(rl) else "")
+    sentence = (f"The loading was {word}: over the loading the bottom (fixed) wall carried a "
+                f"median {rb:.2f} of the top (moving) wall's axial stress{love} "
+                f"(1 in a quasi-static test; {QUASI_STATIC_RATIO} or more counts as one here).")
+    return sentence, rb, rl
