@@ -1,17 +1,24 @@
-"""Image recognition: speed and memory against scikit-image, accuracy sweep, baselines.
+"""Image recognition: whole-process speed and memory against scikit-image, accuracy, baselines.
 
-    python benchmarks/bench_image.py              # speed + memory on a 16-megapixel image
+    python benchmarks/bench_image.py              # whole processes on a 16-megapixel image
+    python benchmarks/bench_image.py --in-process # recognize() alone against corner_harris
     python benchmarks/bench_image.py --accuracy   # accuracy sweep (widths, variants)
     python benchmarks/bench_image.py --compare    # Q-Y vs FAST / Harris / SUSAN corners
 
-Speed: the whole recognition (:func:`mesoloop.image.recognize` on the image array: polarity,
-Otsu, domains, line removal, Q-Y corners, sides, loop table) against
-:func:`skimage.feature.corner_harris` alone on the same image, run alternately, best of
-``--repeat`` runs each, wall time and CPU time (both run on one thread); the ratio must be
-below 0.5. Memory: the peak of the recognition in a
-fresh process, by ``tracemalloc`` (every array here is allocated by numpy, kernels included)
-and by the resident-set high-water mark (Linux ``VmHWM``, reset before the run), in bytes
-per pixel; the target is below 40.
+Speed (default): what a user waits for. ``python -m mesoloop image IMG -o OUT
+--no-progress`` (reading the PNG, the whole recognition and the default outputs
+``loops.csv``, ``summary.json``, ``overlay.png``, imports included) against a small script
+that reads the same PNG and runs :func:`skimage.feature.corner_harris` with its default
+arguments, each a fresh process, run alternately, best of ``--repeat`` each; wall time and
+CPU time (user + system, from ``wait4``). The target is a wall-time ratio of at most 0.5.
+``--peer-python`` adds a third process, the same command under another interpreter (an
+install of other code), to the alternation. Memory: each process's own peak resident set
+(``VmHWM`` at its exit, from a first run of the command under a small reporting wrapper)
+minus that of an interpreter that only imports the modules that run had imported, in
+bytes per pixel; the target is at most 40.
+
+``--in-process`` keeps the older measurement of :func:`mesoloop.image.recognize` on the
+image array against ``corner_harris`` in one process, with ``tracemalloc``.
 """
 
 import argparse
@@ -26,8 +33,8 @@ import numpy as np
 
 def make_image(megapixels=16.0, line_width=2.0, seed=7):
     """A rendered random planar network of about ``megapixels`` (20 px lattice spacing)."""
-    from mesoloop.image.evaluate import synthetic_network
     from mesoloop.network import find_loops, render_network
+    from mesoloop.testing import synthetic_network
 
     side = int(np.sqrt(megapixels * 1e6))
     cols = max(4, (side - 20) // 20)
@@ -57,6 +64,142 @@ def _interleaved(fa, fb, repeat):
             wall[key].append(time.perf_counter() - t)
             cpu[key].append(time.process_time() - c)
     return ({k: min(v) for k, v in wall.items()}, {k: min(v) for k, v in cpu.items()})
+
+_HARRIS_SCRIPT = r"""
+import sys
+import numpy as np
+from PIL import Image
+from skimage.feature import corner_harris
+img = np.asarray(Image.open(sys.argv[1]).convert("L"))
+corner_harris(img)
+"""
+
+# runs a command's Python entry point; at exit it writes the modules it imported and its
+# own peak resident set (VmHWM of its own address space, fresh at exec; wait4's ru_maxrss
+# would include this benchmark's own peak, which a child started by vfork and exec
+# inherits)
+_MEASURED = r"""
+import atexit, json, runpy, sys
+out = sys.argv.pop(1)
+def report():
+    hwm = None
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            hwm = int(line.split()[1]) * 1024
+    with open(out, "w") as fh:
+        json.dump({"modules": sorted(sys.modules), "peak": hwm}, fh)
+atexit.register(report)
+if sys.argv[1] == "-m":
+    mod = sys.argv[2]
+    sys.argv = [mod] + sys.argv[3:]
+    runpy.run_module(mod, run_name="__main__", alter_sys=True)
+else:
+    code = sys.argv[2]
+    sys.argv = ["-c"] + sys.argv[3:]
+    exec(compile(code, "<script>", "exec"), {"__name__": "__main__"})
+"""
+
+# an interpreter that imports the given modules, does nothing else and prints its peak
+_IMPORT_ONLY = r"""
+import importlib, json, sys
+for name in json.load(open(sys.argv[1]))["modules"]:
+    if name == "__main__":
+        continue
+    try:
+        importlib.import_module(name)
+    except BaseException:
+        pass
+for line in open("/proc/self/status"):
+    if line.startswith("VmHWM:"):
+        print(int(line.split()[1]) * 1024)
+"""
+
+
+def _run(cmd):
+    """Run ``cmd``; (wall s, CPU s (user + system) of that child alone, its stdout)."""
+    import os
+
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # wait4 gives this child's own CPU time (RUSAGE_CHILDREN would mix all children); its
+    # ru_maxrss is not used: a child started by vfork and exec inherits our own peak. The
+    # outputs are small (a line or two), so reading them after the wait cannot block.
+    _, status, ru = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    out = proc.stdout.read().decode(errors="replace")
+    err = proc.stderr.read().decode(errors="replace")
+    proc.stdout.close()
+    proc.stderr.close()
+    code = os.waitstatus_to_exitcode(status)
+    if code != 0:
+        raise RuntimeError(f"{cmd[:4]}... failed ({code}):\n{err}")
+    return wall, ru.ru_utime + ru.ru_stime, out
+
+
+def _load():
+    import os
+
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f}"
+
+
+def bench_processes(image, repeat, peer_python=None):
+    """Whole processes, alternating: mesoloop image (and a peer install) and Harris."""
+    import tempfile
+
+    from PIL import Image
+
+    with Image.open(image) as im:
+        w, h = im.size
+    npx = w * h
+    print(f"image: {image}: {w} x {h} = {npx / 1e6:.2f} Mpx")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        cmds = {}
+        pythons = {"mesoloop": sys.executable}
+        if peer_python:
+            pythons["peer"] = peer_python
+        for key, py in pythons.items():
+            cmds[key] = [py, "-m", "mesoloop", "image", str(image), "-o",
+                         str(tmp / f"out_{key}"), "--no-progress"]
+        cmds["harris"] = [sys.executable, "-c", _HARRIS_SCRIPT, str(image)]
+        # first runs (which also fill the numba caches): the modules each command imports
+        # and its peak memory; then an interpreter that only imports those modules
+        measured = {}
+        for key, cmd in cmds.items():
+            rep = tmp / f"measured_{key}.json"
+            _run([cmd[0], "-c", _MEASURED, str(rep)] + cmd[1:])
+            peak = json.loads(rep.read_text())["peak"]
+            empty = int(_run([cmd[0], "-c", _IMPORT_ONLY, str(rep)])[2].split()[-1])
+            measured[key] = (peak, empty)
+        wall = {k: [] for k in cmds}
+        cpu = {k: [] for k in cmds}
+        print(_load())
+        for _ in range(repeat):
+            for key, cmd in cmds.items():
+                t, c, _ = _run(cmd)
+                wall[key].append(t)
+                cpu[key].append(c)
+        print(_load())
+    res = {}
+    for key in cmds:
+        peak, empty = measured[key]
+        res[key] = {"wall": min(wall[key]), "cpu": min(cpu[key]), "rss_mb": peak / 2**20,
+                    "empty_mb": empty / 2**20, "bytes_per_px": (peak - empty) / npx}
+    label = {"mesoloop": "mesoloop image (this code)", "peer": f"mesoloop image ({peer_python})",
+             "harris": "read + corner_harris"}
+    print(f"{'process':<34}{'wall s':>8}{'cpu s':>8}{'peak MB':>9}{'imports MB':>11}"
+          f"{'B/px':>7}   (times: best of {repeat}, alternating)")
+    for key, r in res.items():
+        print(f"{label[key][:33]:<34}{r['wall']:>8.3f}{r['cpu']:>8.3f}{r['rss_mb']:>9.1f}"
+              f"{r['empty_mb']:>11.1f}{r['bytes_per_px']:>7.1f}")
+    hw, hc = res["harris"]["wall"], res["harris"]["cpu"]
+    for key in pythons:
+        r = res[key]
+        print(f"ratio {key} / harris: wall {r['wall'] / hw:.3f} (target <= 0.5), "
+              f"cpu {r['cpu'] / hc:.3f}; peak memory {r['bytes_per_px']:.1f} bytes/pixel "
+              "above its imports (target <= 40)")
+    return res
 
 
 _MEMORY_CHILD = r"""
@@ -91,7 +234,7 @@ print(json.dumps({"tracemalloc_peak": peak, "rss_before": base, "hwm_after": top
 """
 
 
-def bench_speed_memory(megapixels, repeat):
+def bench_in_process(megapixels, repeat):
     import tempfile
 
     from skimage.feature import corner_harris
@@ -136,8 +279,9 @@ def bench_speed_memory(megapixels, repeat):
 
 def bench_accuracy(seeds, size):
     from mesoloop.image import recognize
-    from mesoloop.image.evaluate import VARIANTS, degrade, evaluate, synthetic_network
+    from mesoloop.image.evaluate import evaluate
     from mesoloop.network import find_loops, render_network
+    from mesoloop.testing import VARIANTS, degrade, synthetic_network
 
     print(f"accuracy: {len(seeds)} random planar networks of {size} x {size} lattice points "
           "per cell; junction = Q-Y count vs particles with >= 3 contacts, "
@@ -183,9 +327,10 @@ def bench_accuracy(seeds, size):
 
 def bench_compare(seeds, size, width=2.0):
     from mesoloop.image import recognize
-    from mesoloop.image.evaluate import synthetic_network, true_corners
+    from mesoloop.image.evaluate import true_corners
     from mesoloop.image.output import compare_corners
     from mesoloop.network import render_network
+    from mesoloop.testing import synthetic_network
 
     tot = {}
     for seed in seeds:
@@ -211,6 +356,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--megapixels", type=float, default=16.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--image", type=Path, default=None,
+                    help="image for the whole-process runs (default: a rendered network of "
+                         "--megapixels, written to a temporary folder)")
+    ap.add_argument("--peer-python", default=None,
+                    help="also run 'mesoloop image' under this interpreter (another install)")
+    ap.add_argument("--in-process", action="store_true")
     ap.add_argument("--accuracy", action="store_true")
     ap.add_argument("--compare", action="store_true")
     ap.add_argument("--seeds", type=int, default=5)
@@ -222,8 +373,19 @@ def main():
         bench_accuracy(seeds, a.size)
     elif a.compare:
         bench_compare(seeds, a.size, a.width)
+    elif a.in_process:
+        bench_in_process(a.megapixels, a.repeat)
+    elif a.image is not None:
+        bench_processes(a.image, a.repeat, a.peer_python)
     else:
-        bench_speed_memory(a.megapixels, a.repeat)
+        import tempfile
+
+        _, _, rend = make_image(a.megapixels)
+        with tempfile.TemporaryDirectory() as tmp:
+            png = Path(tmp) / "network.png"
+            rend.save(png)
+            del rend
+            bench_processes(png, a.repeat, a.peer_python)
 
 
 if __name__ == "__main__":

@@ -635,3 +635,198 @@ def image3_pass(labels, line, d, nlab, mask, area, open_area, sum_r, sum_c, side
             if c + 1 > box[g, 3]:
                 box[g, 3] = c + 1
     return changes
+
+
+@njit(cache=True)
+def count_runs(mask, value):
+    """Number of runs (maximal horizontal stretches) of pixels equal to ``value`` in
+    ``mask``: the provisional labels :func:`label_runs` needs room for."""
+    h, w = mask.shape
+    n = 0
+    for r in range(h):
+        prev = False
+        for c in range(w):
+            cur = mask[r, c] == value
+            if cur and not prev:
+                n += 1
+            prev = cur
+    return n
+
+
+@njit(cache=True, inline="always")
+def _find(parent, a):
+    # path halving: every other node on the way points to its grandparent
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@njit(cache=True)
+def label_runs(mask, value, conn8, labels, parent, sizes):
+    """Connected components of the pixels of ``mask`` equal to ``value``.
+
+    Two passes with union-find over runs: each run of a row gets a provisional label and is
+    joined with the runs of the row above that touch it (4-connectivity: share a column;
+    8-connectivity: also diagonally). A component's root is its smallest provisional
+    label, i.e. its first run in row-major order, so the final labels 1..n number the
+    components in the order of their first pixel, as ``scipy.ndimage.label`` does.
+
+    Parameters
+    ----------
+    mask : bool (H, W)
+    value : bool
+        Which pixels are labelled.
+    conn8 : bool
+        8-connectivity instead of 4.
+    labels : int32 (H, W)
+        Out: component label per pixel, 0 elsewhere.
+    parent : int32 (m,)
+        Work space with m > :func:`count_runs` ``(mask, value)``.
+    sizes : int64 (m,)
+        Out: ``sizes[g]`` is the pixel count of component g (1..n); 0 in the rest.
+
+    Returns
+    -------
+    int
+        Number of components.
+    """
+    h, w = mask.shape
+    k = 0
+    for r in range(h):
+        c = 0
+        while c < w:
+            if mask[r, c] != value:
+                labels[r, c] = 0
+                c += 1
+                continue
+            c0 = c
+            while c < w and mask[r, c] == value:
+                c += 1
+            k += 1
+            parent[k] = k
+            sizes[k] = c - c0
+            for cc in range(c0, c):
+                labels[r, cc] = k
+            if r > 0:
+                lo = c0 - 1 if conn8 and c0 > 0 else c0
+                hi = c + 1 if conn8 and c < w else c
+                last = 0
+                for cc in range(lo, hi):
+                    p = labels[r - 1, cc]
+                    if p > 0 and p != last:
+                        last = p
+                        ra = _find(parent, k)
+                        rb = _find(parent, p)
+                        if ra < rb:
+                            parent[rb] = ra
+                        elif rb < ra:
+                            parent[ra] = rb
+    # a parent always has a smaller provisional label than its child, so in increasing order
+    # each parent is resolved before its children: parent[i] becomes -(final label), the
+    # roots numbered in increasing order = components in the order of their first pixel
+    # and the run lengths are summed into their final label (never above i, so sizes[i]
+    # is read before anything is added to it)
+    n = 0
+    sizes[0] = 0
+    for i in range(1, k + 1):
+        p = parent[i]
+        if p == i:
+            n += 1
+            parent[i] = -n
+        else:
+            parent[i] = parent[p]
+        s = sizes[i]
+        sizes[i] = 0
+        sizes[-parent[i]] += s
+    for i in range(k + 1, sizes.shape[0]):
+        sizes[i] = 0
+    for r in range(h):
+        for c in range(w):
+            p = labels[r, c]
+            if p > 0:
+                labels[r, c] = -parent[p]
+    return n
+
+
+@njit(cache=True)
+def erode4(mask, value, out):
+    """``out`` = pixels of ``mask`` equal to ``value`` whose 4 neighbours are too; outside
+    the image counts as ``value`` (``scipy.ndimage.binary_erosion`` with its default
+    cross and ``border_value=1``)."""
+    h, w = mask.shape
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = (mask[r, c] == value
+                         and (r == 0 or mask[r - 1, c] == value)
+                         and (r == h - 1 or mask[r + 1, c] == value)
+                         and (c == 0 or mask[r, c - 1] == value)
+                         and (c == w - 1 or mask[r, c + 1] == value))
+
+
+@njit(cache=True)
+def overlay_indices(labels, line, cls, dark, out):
+    """Palette index of every overlay pixel: ``cls[label]``, plus ``dark`` on line pixels
+    (where the palette holds the darkened colours); ``out`` may be a view (a PNG row
+    buffer behind its filter bytes)."""
+    h, w = labels.shape
+    for r in range(h):
+        for c in range(w):
+            v = cls[labels[r, c]]
+            if line[r, c]:
+                v += dark
+            out[r, c] = v
+
+
+@njit(cache=True)
+def merge_close_points(x, y, radius, cell_key, order, ncols, parent):
+    """Single-linkage groups of points closer than ``radius`` (distance <= radius).
+
+    The points are binned in square cells of side ``radius`` (``cell_key`` = cell row *
+    ``ncols`` + cell column, ``order`` sorts the points by it), so that every pair within
+    ``radius`` lies in the same or neighbouring cells; such pairs are joined by union-find
+    with the smaller index as root. ``parent`` (int64, n) gets each point's group number,
+    0..m-1 in the order of the groups' smallest point (as
+    ``scipy.sparse.csgraph.connected_components`` numbers them); returns m.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        parent[i] = i
+    r2 = radius * radius
+    skeys = cell_key[order]
+    for i in range(n):
+        ki = cell_key[i]
+        cr = ki // ncols
+        cc = ki - cr * ncols
+        for dr in range(-1, 2):
+            if cr + dr < 0:
+                continue
+            lo_key = (cr + dr) * ncols + max(cc - 1, 0)
+            hi_key = (cr + dr) * ncols + min(cc + 1, ncols - 1)
+            a = np.searchsorted(skeys, lo_key, side="left")
+            b = np.searchsorted(skeys, hi_key, side="right")
+            for t in range(a, b):
+                j = order[t]
+                if j <= i:
+                    continue
+                dx = x[i] - x[j]
+                dy = y[i] - y[j]
+                if dx * dx + dy * dy <= r2:
+                    ra = _find(parent, i)
+                    rb = _find(parent, j)
+                    if ra < rb:
+                        parent[rb] = ra
+                    elif rb < ra:
+                        parent[ra] = rb
+    # parents precede their children: resolve in increasing order, numbering the roots
+    m = 0
+    for i in range(n):
+        p = parent[i]
+        if p == i:
+            parent[i] = -(m + 1)
+            m += 1
+        else:
+            parent[i] = parent[p]
+    for i in range(n):
+        parent[i] = -parent[i] - 1
+    return m

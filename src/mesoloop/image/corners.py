@@ -113,18 +113,28 @@ def merge_corners(ids, centroids, radius):
     n : int
         C'.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     n = len(centroids)
     if n < 2 or radius <= 0:
         return ids, n
-    cand = cKDTree(centroids).query_pairs(float(radius), output_type="ndarray")
-    if len(cand) == 0:
+    radius = float(radius)
+    x = np.ascontiguousarray(centroids[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(centroids[:, 1], dtype=np.float64)
+    # cells a hair wider than radius, from the points' bounding box: the pairs within
+    # radius (by <=, as scipy's cKDTree.query_pairs, which this replaces to keep scipy's
+    # import out of the default path) then lie in the same or neighbouring cells even
+    # after rounding (and at least a millionth of the extent, so that a tiny radius keeps
+    # the cell keys within int64: any side >= radius finds the same pairs)
+    extent = max(float(np.ptp(x)), float(np.ptp(y)))
+    side = max(radius * (1.0 + 1e-6), extent * 1e-6)
+    cx = np.floor((x - x.min()) / side).astype(np.int64)
+    cy = np.floor((y - y.min()) / side).astype(np.int64)
+    ncols = int(cx.max()) + 1
+    key = cy * ncols + cx
+    order = np.argsort(key, kind="stable")
+    comp = np.empty(n, np.int64)
+    nc = _kernels.merge_close_points(x, y, radius, key, order, ncols, comp)
+    if nc == n:
         return ids, n
-    g = coo_matrix((np.ones(len(cand)), (cand[:, 0], cand[:, 1])), shape=(n, n))
-    nc, comp = connected_components(g, directed=False)
     return comp[ids].astype(np.int32), int(nc)
 
 

@@ -17,6 +17,8 @@ import pandas as pd
 
 from .._io import provenance, write_bytes, write_csv, write_json
 from ..errors import InputError
+from ..indexes import index_columns
+from ..rundir import INDEXES, INDEXES_META
 
 __all__ = ["summarize", "overlay_image", "step_images", "write_results", "process_images",
            "expand_inputs", "TYPE_COLOURS"]
@@ -80,26 +82,62 @@ def _colour_table(result):
     return lut
 
 
-def _dots(rgb, xy, colour, r=1):
-    h, w = rgb.shape[:2]
-    for x, y in np.round(np.asarray(xy).reshape(-1, 2)).astype(int):
-        rgb[max(0, y - r):min(h, y + r + 1), max(0, x - r):min(w, x + r + 1)] = colour
+def _dots(img, xy, colour, r=1):
+    """Paint a (2r + 1)-pixel square of ``colour`` at each rounded (x, y), clipped to the
+    image; ``img`` is (H, W) palette indices or (H, W, 3) colours."""
+    h, w = img.shape[:2]
+    xy = np.round(np.asarray(xy).reshape(-1, 2)).astype(int)
+    # one fancy-index assignment per offset instead of a Python loop over the corners
+    # (tens of thousands in a large image); the squares are the same in any order since
+    # they all get one colour
+    for dy in range(-r, r + 1):
+        y = xy[:, 1] + dy
+        for dx in range(-r, r + 1):
+            x = xy[:, 0] + dx
+            ok = (y >= 0) & (y < h) & (x >= 0) & (x < w)
+            img[y[ok], x[ok]] = colour
 
 
-def overlay_image(result):
+def overlay_image(result, *, indexed=False):
     """Figure 10c: loops coloured by type, lines dark, corners (black) and bends (magenta).
+
+    Parameters
+    ----------
+    result : ImageLoops
+    indexed : bool
+        Return palette indices and the palette instead of colours (what
+        :func:`write_results` writes, as an indexed PNG: a third of the data of RGB).
 
     Returns
     -------
     ndarray of uint8, shape (H, W, 3)
+        The colours; or, with ``indexed``, ``(index, palette)``: ndarray of uint8, shape
+        (H, W), and ndarray of uint8, shape (K, 3), K <= 256, with
+        ``palette[index]`` the colours.
     """
-    rgb = _colour_table(result)[result.labels]
-    rgb[result.line] = (rgb[result.line] * 0.35).astype(np.uint8)
-    _dots(rgb, result.corners, (0, 0, 0), r=2)
-    _dots(rgb, result.corners, (255, 255, 255), r=0)
+    from . import _kernels
+
+    lut = _colour_table(result)
+    # the few colours in use (at most the 5 types, border, outer and black); each
+    # label's colour is then an index, and a line pixel's the index of its darkened copy
+    key = (lut[:, 0].astype(np.uint32) << 16) | (lut[:, 1].astype(np.uint32) << 8) | lut[:, 2]
+    keys, cls = np.unique(key, return_inverse=True)  # 1-D: far quicker than axis=0
+    colours = np.column_stack([keys >> 16, (keys >> 8) & 255, keys & 255]).astype(np.uint8)
+    k = len(colours)
+    # the same arithmetic as darkening each line pixel: uint8 * 0.35, truncated
+    dark = (colours * 0.35).astype(np.uint8)
+    dots = np.array([(0, 0, 0), (255, 255, 255), (200, 0, 200)], np.uint8)
+    palette = np.concatenate([colours, dark, dots])
+    index = np.empty(result.labels.shape, np.uint8)
+    _kernels.overlay_indices(result.labels, result.line, cls.reshape(-1).astype(np.uint8),
+                             k, index)
+    _dots(index, result.corners, 2 * k, r=2)
+    _dots(index, result.corners, 2 * k + 1, r=0)
     if len(result.bends):
-        _dots(rgb, result.bends, (200, 0, 200), r=2)
-    return rgb
+        _dots(index, result.bends, 2 * k + 2, r=2)
+    if indexed:
+        return index, palette
+    return palette[index]
 
 
 def _scatter_lut(n, seed=1):
@@ -150,12 +188,42 @@ def step_images(result, probe=None):
     return out
 
 
-def _png_bytes(rgb):
-    from PIL import Image
+def _png_bytes(img, palette=None):
+    """PNG file contents of an RGB image, or of palette indices with their ``palette``.
 
-    buf = io.BytesIO()
-    Image.fromarray(rgb).save(buf, format="PNG")
-    return buf.getvalue()
+    An indexed image is written here (8-bit palette PNG: signature, IHDR, PLTE, one IDAT,
+    IEND; filter 0 on every row) with zlib level 1 and run-length matching: the overlay's
+    long runs of one index make a smaller file than the RGB one at Pillow's default level,
+    in about a tenth of its time on a 16-megapixel overlay.
+    """
+    if palette is None:
+        from PIL import Image
+
+        buf = io.BytesIO()
+        Image.fromarray(img).save(buf, format="PNG")
+        return buf.getvalue()
+    import struct
+    import zlib
+
+    h, w = img.shape
+    palette = np.asarray(palette, np.uint8)
+    if not 1 <= len(palette) <= 256:
+        raise ValueError(f"a PNG palette holds 1 to 256 colours, not {len(palette)}")
+    rows = np.empty((h, w + 1), np.uint8)
+    rows[:, 0] = 0  # filter type None
+    rows[:, 1:] = img
+    z = zlib.compressobj(1, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
+    data = z.compress(rows) + z.flush()
+    del rows
+
+    def chunk(kind, body):
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", zlib.crc32(body, zlib.crc32(kind))))
+
+    return b"".join([b"\x89PNG\r\n\x1a\n",
+                     chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0)),
+                     chunk(b"PLTE", palette.tobytes()), chunk(b"IDAT", data),
+                     chunk(b"IEND", b"")])
 
 
 def _compare_figure(result, methods, scores):
@@ -245,7 +313,7 @@ def write_results(result, outdir, *, steps=False, compare=False, truth=None,
     summary = summarize(result, include_border=include_border)
     files = {}
     table = result.table.drop(columns=["label"])
-    files["overlay.png"] = _png_bytes(overlay_image(result))
+    files["overlay.png"] = _png_bytes(*overlay_image(result, indexed=True))
     if steps:
         for k, img in step_images(result).items():
             files[f"step_{k}.png"] = _png_bytes(img)
@@ -273,26 +341,45 @@ def write_results(result, outdir, *, steps=False, compare=False, truth=None,
     return summary
 
 
+def _written_by_us(path):
+    """Whether ``path`` lies in a result folder of this module (``OUT/<stem>/``)."""
+    folder = Path(path).parent
+    summary = folder / "summary.json"
+    if not (summary.is_file() and (folder / "loops.csv").is_file()):
+        return False
+    try:
+        return "provenance" in json.loads(summary.read_text())
+    except (OSError, ValueError):
+        return False
+
+
 def expand_inputs(items):
     """Files named by ``items``, with glob patterns expanded (sorted, duplicates once).
+
+    Files that this module wrote (the overlays and step images in an ``OUT/<stem>/``
+    folder, which a pattern such as ``'D/**/*.png'`` matches on a second run into ``D``)
+    are not inputs: a pattern skips them; naming one explicitly is refused.
 
     Returns
     -------
     paths : list of Path
     missing : list of str
-        Patterns or names that match no file.
+        Patterns or names that match no file, or name one of our own outputs.
     """
     paths, missing, seen = [], [], set()
     for it in items:
         s = str(it)
         if Path(s).exists():
             found = [s]
+            if _written_by_us(s):
+                missing.append(f"{s}: is an output of 'mesoloop image', not an input image")
+                continue
         elif any(ch in s for ch in "*?["):
-            found = sorted(glob.glob(s, recursive=True))
+            found = [f for f in sorted(glob.glob(s, recursive=True)) if not _written_by_us(f)]
         else:
             found = []
         if not found:
-            missing.append(s)
+            missing.append(f"{s}: no such file")
         for f in found:
             key = str(Path(f).resolve())
             if key not in seen:
@@ -316,12 +403,38 @@ def _stems(paths):
     return final
 
 
+def _image_task(path, stem, out, truth, steps, compare, include_border, options):
+    """Recognise one image and write its files (a worker's task): (row, summary, error)."""
+    from .recognize import recognize
+
+    path = Path(path)
+    try:
+        result = recognize(path, **options)
+        tr = truth(path, result) if truth is not None else None
+        s = write_results(result, Path(out) / stem, steps=steps, compare=compare, truth=tr,
+                          include_border=include_border, parameters={"image": str(path)})
+    except InputError as exc:
+        return None, str(exc) if exc.source else f"{path}: {exc}"
+    row = {"image": str(path), "stem": stem, "method": "image",
+           "sides_definition": s["sides_definition"], "n_loops": s["n_loops"],
+           "n_small": s["n_small"], "n_border": s["n_border"]}
+    row.update(index_columns(s))
+    if "evaluation" in s:
+        ev = s["evaluation"]
+        row["junction_accuracy"] = ev["junction_accuracy"]
+        row["sides_accuracy"] = ev["sides_accuracy"]
+    return row, None
+
+
 def process_images(items, out, *, truth=None, steps=False, compare=False,
-                   include_border=False, progress=True, echo=None, **options):
+                   include_border=False, progress=True, echo=None, jobs=1, dask=None,
+                   **options):
     """Recognise many images and write their files plus ``OUT/indexes.csv``.
 
     A bad image (not an image, truncated, uniform, too small, too large) is reported as
     one line naming the file and skipped; nothing is written for it and the others go on.
+    Interrupted (Ctrl-C, SIGTERM), it still writes the table of the images done before
+    passing the interruption on.
 
     Parameters
     ----------
@@ -330,69 +443,68 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
     out : path
         Output folder.
     truth : callable, optional
-        ``truth(path, result) -> dict`` for :func:`write_results` (or None for an image).
+        ``truth(path, result) -> dict`` for :func:`write_results` (or None for an image);
+        with ``jobs`` > 1 or ``dask`` it must be picklable (a module-level function or a
+        ``functools.partial`` of one).
     steps, compare, include_border : bool
     progress : bool
-        Show a tqdm progress bar on stderr.
+        Show a progress bar on stderr.
     echo : callable, optional
         Receives each error line (default: written to stderr above the progress bar).
+    jobs : int
+        Processes on this machine.
+    dask : str or distributed.Client, optional
+        Send the images to this ``dask.distributed`` scheduler instead.
     **options
         Passed to :func:`mesoloop.image.recognize`.
 
     Returns
     -------
     rows : pandas.DataFrame
-        The indexes table (one row per image processed).
+        The indexes table (one row per image processed, in the order of the inputs).
     failures : list of str
         One line per failed input.
     """
-    from tqdm import tqdm
-
-    from .recognize import recognize
+    from .._parallel import map_tasks
+    from .._progress import progress_bar, progress_write
 
     if echo is None:
         def echo(line):
-            tqdm.write(line, file=sys.stderr)
+            progress_write(line)
     paths, missing = expand_inputs(items)
     failures = []
-    for m in missing:
-        line = f"{m}: no such file"
+    for line in missing:
         failures.append(line)
         echo(f"mesoloop: error: {line}")
     out = Path(out)
-    rows = []
     stems = _stems(paths)
-    bar = tqdm(list(zip(paths, stems)), desc="images", unit="img", disable=not progress,
-               file=sys.stderr)
-    for path, stem in bar:
-        try:
-            result = recognize(path, **options)
-            tr = truth(path, result) if truth is not None else None
-            s = write_results(result, out / stem, steps=steps, compare=compare, truth=tr,
-                              include_border=include_border,
-                              parameters={"image": str(path)})
-        except InputError as exc:
-            line = str(exc) if exc.source else f"{path}: {exc}"
-            failures.append(line)
-            echo(f"mesoloop: error: {line}")
-            continue
-        row = {"image": str(path), "stem": stem, "method": "image",
-               "sides_definition": s["sides_definition"], "n_loops": s["n_loops"],
-               "n_small": s["n_small"], "n_border": s["n_border"]}
-        for k in ("L3", "L4", "L5", "L6+"):
-            row[f"omega_{k[1:]}"] = s["number_fraction"][k]
-        for k in ("L3", "L4", "L5", "L6+"):
-            row[f"A_{k[1:]}"] = s["area_fraction"][k]
-        if "evaluation" in s:
-            ev = s["evaluation"]
-            row["junction_accuracy"] = ev["junction_accuracy"]
-            row["sides_accuracy"] = ev["sides_accuracy"]
-        rows.append(row)
-    table = pd.DataFrame(rows)
-    if rows:
-        write_csv(out / "indexes.csv", table)
-        write_json(out / "indexes.json", {"images": len(rows), "failed": failures,
-                                          "provenance": provenance(**_jsonable(options))})
+    done = {}
+    bar = progress_bar(total=len(paths), desc="images", unit="img", enabled=progress)
+
+    def collect(k, result):
+        row, error = result
+        if error is None:
+            done[k] = row
+        else:
+            failures.append(error)
+            echo(f"mesoloop: error: {error}")
+        bar.update(1)
+
+    tasks = [(str(p), stem, str(out), truth, steps, compare, include_border, options)
+             for p, stem in zip(paths, stems)]
+    try:
+        map_tasks(_image_task, tasks, collect, jobs=jobs, dask=dask)
+    finally:
+        bar.close()
+        # also on an interruption: the table of the images done so far
+        rows = [done[k] for k in sorted(done)]
+        table = pd.DataFrame(rows)
+        if rows:
+            write_csv(out / INDEXES, table, durable=True)
+            write_json(out / INDEXES_META, {"images": len(rows), "failed": failures,
+                                              "complete": len(rows) + len(failures)
+                                              == len(paths) + len(missing),
+                                              "provenance": provenance(**_jsonable(options))})
     return table, failures
 
 

@@ -89,7 +89,9 @@ def _to_channels(img, source):
             return np.zeros(arr.shape + (1,), np.uint16), 65535
         q = np.round((arr - lo) / (hi - lo) * 65535).astype(np.uint16)
         return q[..., None], 65535
-    if mode in ("1", "L"):
+    if mode == "L":
+        return np.asarray(img)[..., None], 255  # no converted copy of a grey image
+    if mode == "1":
         return np.asarray(img.convert("L"))[..., None], 255
     if mode == "LA" or mode == "La":
         arr = np.asarray(img.convert("LA"))
@@ -132,7 +134,8 @@ def detect_polarity(luma, maxval, *, min_area=8, crop=1024):
     bool
         True for dark lines on a light background.
     """
-    from scipy import ndimage
+    from . import _kernels
+    from .segment import components
 
     h, w = luma.shape
     r0 = max(0, (h - crop) // 2)
@@ -140,24 +143,23 @@ def detect_polarity(luma, maxval, *, min_area=8, crop=1024):
     sub = luma[r0:r0 + crop, c0:c0 + crop]
     t = _otsu_split(sub, maxval)
     high = sub > t
+    core = np.empty_like(high)
 
-    def lines(mask):
-        lab, n = ndimage.label(mask, structure=np.ones((3, 3)))
-        if n == 0:
-            return 0
-        return int((np.bincount(lab.ravel())[1:] >= min_area).sum())
+    def lines(value):
+        # 8-connected components of the class, by our own kernel (scipy.ndimage.label with
+        # a 3 x 3 structure gives the same): importing scipy cost more than this whole test
+        _, n, sizes = components(high, value, conn8=True)
+        return int((sizes[1:n + 1] >= min_area).sum())
 
-    def loops(mask):
+    def loops(value):
         # a loop interior has pixels whose 4 neighbours are all inside it; the pieces of a
         # one-pixel line (what the other hypothesis would call loops) have none
-        core = ndimage.binary_erosion(mask, border_value=1)
-        lab, n = ndimage.label(core)
-        if n == 0:
-            return 0
-        return int((np.bincount(lab.ravel())[1:] >= min_area).sum())
+        _kernels.erode4(high, value, core)
+        _, n, sizes = components(core)
+        return int((sizes[1:n + 1] >= min_area).sum())
 
-    score_dark = loops(high) / max(lines(~high), 1)
-    score_light = loops(~high) / max(lines(high), 1)
+    score_dark = loops(True) / max(lines(False), 1)
+    score_light = loops(False) / max(lines(True), 1)
     return not (score_light > score_dark)
 
 
@@ -313,14 +315,21 @@ def _rendering_mapping(img, path):
     None also when the stored image size is not the file's: an image rescaled or cropped
     after rendering (by a tool that kept the text) no longer has that mapping.
     """
-    from ..network.render import RENDERING_KEY
-
     text = None
     if img.format == "PNG":
-        text = getattr(img, "text", {}).get(RENDERING_KEY)
+        chunks = getattr(img, "text", {})
+        if not chunks:
+            return None  # nothing to look at: spare the import of mesoloop.network
+        from ..network.render import RENDERING_KEY
+
+        text = chunks.get(RENDERING_KEY)
     elif img.format == "TIFF":
         desc = img.tag_v2.get(270)
-        if isinstance(desc, str) and desc.startswith(RENDERING_KEY + " "):
+        if not isinstance(desc, str):
+            return None
+        from ..network.render import RENDERING_KEY
+
+        if desc.startswith(RENDERING_KEY + " "):
             text = desc[len(RENDERING_KEY) + 1:]
     if text is None:
         return None

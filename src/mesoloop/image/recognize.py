@@ -282,8 +282,6 @@ def _enclosing(labels, area, box, inner, outer, fraction=0.5, candidates=3):
     more than ``fraction`` of all domains is an outer region. Only the ``candidates``
     largest domains whose bounding box covers a quarter of the image are examined.
     """
-    from scipy import ndimage
-
     n = len(area) - 1
     res = np.zeros(n, bool)
     if n < 4:
@@ -296,6 +294,9 @@ def _enclosing(labels, area, box, inner, outer, fraction=0.5, candidates=3):
         r0, r1, c0, c1 = (int(v) for v in box[k + 1])
         if outer[k] or r1 <= r0 or (r1 - r0) * (c1 - c0) < 0.25 * h * w:
             continue
+        # imported here, for the rare large domain: most images never need scipy
+        from scipy import ndimage
+
         mask = labels[r0:r1, c0:c1] == k + 1
         holes = ndimage.binary_fill_holes(mask) & ~mask
         sel = (pr >= r0) & (pr < r1) & (pc >= c0) & (pc < c1)

@@ -15,7 +15,7 @@ from ..errors import InputError
 from . import _kernels
 
 __all__ = ["otsu_threshold", "otsu_variance", "line_mask", "label_domains", "open_domains",
-           "DEFAULT_MIN_AREA"]
+           "components", "DEFAULT_MIN_AREA"]
 
 #: Domains (loop interiors) smaller than this many pixels are taken as noise specks.
 DEFAULT_MIN_AREA = 8
@@ -126,19 +126,17 @@ def label_domains(line, *, min_area=DEFAULT_MIN_AREA):
     n : int
         Number of domains kept.
     """
-    from scipy import ndimage
-
     if line.dtype != bool or line.ndim != 2:
         raise InputError("line mask must be a 2-D bool array")
     if min_area < 1:
         raise InputError(f"min_area must be >= 1, not {min_area}")
-    labels = np.empty(line.shape, dtype=np.int32)
-    # the default structuring element of ndimage.label in 2-D is the 4-neighbourhood
-    n = ndimage.label(~line, output=labels)
+    # 4-connected, numbered in the order of their first pixel (as scipy.ndimage.label with
+    # its default structure, which the tests check against); our own kernel keeps scipy
+    # out of the default path, whose import cost more than the labelling
+    labels, n, sizes = components(line, False)
     if n == 0:
         return labels, 0
-    sizes = np.zeros(n + 1, np.int64)
-    _kernels.label_sizes(labels, sizes)
+    sizes = sizes[: n + 1]
     keep = sizes >= min_area
     keep[0] = False
     if not keep[1:].all():
@@ -147,6 +145,36 @@ def label_domains(line, *, min_area=DEFAULT_MIN_AREA):
         _kernels.relabel_inplace(labels, lut, line)
         n = int(keep.sum())
     return labels, n
+
+
+def components(mask, value=True, *, conn8=False):
+    """Connected components of the pixels of ``mask`` equal to ``value``.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (H, W)
+    value : bool
+        Which pixels are labelled (False: the complement, without making a copy).
+    conn8 : bool
+        8-connectivity instead of 4.
+
+    Returns
+    -------
+    labels : ndarray of int32, shape (H, W)
+        Component 1..n per pixel, numbered in the order of their first pixel (row-major),
+        0 elsewhere: the labels of ``scipy.ndimage.label``.
+    n : int
+    sizes : ndarray of int64
+        ``sizes[g]`` pixels in component g for g in 1..n (``sizes[0]`` is 0); may be longer
+        than n + 1, with zeros after.
+    """
+    labels = np.empty(mask.shape, dtype=np.int32)
+    # one provisional label per run of pixels: the work space of the union-find
+    m = _kernels.count_runs(mask, bool(value)) + 1
+    parent = np.empty(m, np.int32)
+    sizes = np.empty(m, np.int64)
+    n = _kernels.label_runs(mask, bool(value), bool(conn8), labels, parent, sizes)
+    return labels, int(n), sizes
 
 
 def open_domains(labels, *, copy=True, n_unlabelled=None):
