@@ -36,8 +36,8 @@ from ..network.core import rattler_mask
 from . import _kernels as K
 from .interface import WALL_NAMES, BlowUpError, Engine, Measurement
 
-__all__ = ["DEMSystem", "Measurement", "BlowUpError", "critical_time_step", "WALL_NAMES",
-           "PARALLEL_MIN", "MAX_SAFETY"]
+__all__ = ["DEMSystem", "Measurement", "BlowUpError", "critical_time_step", "check_disks",
+           "check_parameters", "WALL_NAMES", "PARALLEL_MIN", "MAX_SAFETY"]
 
 #: Largest accepted time step, in units of sqrt(m_min / k_max) (see the module notes):
 #: the bound of ``integration.safety_factor``.
@@ -72,6 +72,85 @@ def critical_time_step(radius, density, thickness, stiffness_mode, effective_mod
     m_min = density * math.pi * float(radius.min()) ** 2 * thickness
     k_max = 2.0 * effective_modulus * thickness if stiffness_mode == "deformability" else kn
     return math.sqrt(m_min / k_max)
+
+
+def check_disks(position, radius, walls):
+    """The disks and walls an engine is made with, as float arrays, or one InputError.
+
+    Every engine takes its geometry through this one check (shapes, finiteness, positive
+    radii, ordered walls, centres inside).
+
+    Returns
+    -------
+    position : (N, 2) float
+    radius : (N,) float
+    walls : (4,) float
+    """
+    pos = np.array(position, dtype=np.float64, order="C")
+    rad = np.array(radius, dtype=np.float64)
+    wl = np.array(walls, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2:
+        raise InputError(f"must have shape (N, 2), got {pos.shape}", "position")
+    n = pos.shape[0]
+    if rad.shape != (n,):
+        raise InputError(f"must have shape ({n},), got {rad.shape}", "radius")
+    if n < 1:
+        raise InputError("at least one disk is needed", "position")
+    if not np.all(np.isfinite(pos)):
+        raise InputError("has non-finite values", "position")
+    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+        raise InputError("every radius must be positive and finite", "radius")
+    if wl.shape != (4,) or not np.all(np.isfinite(wl)):
+        raise InputError("must be 4 finite numbers x_left, x_right, y_bottom, y_top", "walls")
+    if wl[1] <= wl[0] or wl[3] <= wl[2]:
+        raise InputError(f"must have x_left < x_right and y_bottom < y_top, got {wl}", "walls")
+    inside = ((pos[:, 0] > wl[0]) & (pos[:, 0] < wl[1])
+              & (pos[:, 1] > wl[2]) & (pos[:, 1] < wl[3]))
+    if not inside.all():
+        first = int(np.flatnonzero(~inside)[0])
+        raise InputError(f"disk {first} has its centre outside the walls", "position")
+    return pos, rad, wl
+
+
+def check_parameters(radius, *, density, thickness, stiffness_mode, effective_modulus, kn,
+                     stiffness_ratio, friction, wall_friction, damping, gravity, servo_gain,
+                     servo_max_velocity, safety_factor, dt, skin, source):
+    """Judge an engine's parameters by the specs of the configuration; the time step.
+
+    One rule per parameter, wherever a value enters (a TOML file, ``--set``, an engine's
+    constructor); the message names the parameter. The skin, in metres here, is judged in
+    units of the smallest diameter, as the configuration gives it.
+
+    Returns
+    -------
+    dt : float
+        The time step, s: ``safety_factor`` times :func:`critical_time_step`, or ``dt``.
+    critical : float
+        :func:`critical_time_step`, s.
+    skin : float
+        m (default 0.4 of the smallest radius).
+    """
+    for name, value in (("sample.density", density), ("sample.thickness", thickness),
+                        ("contact.stiffness_mode", stiffness_mode),
+                        ("contact.effective_modulus", effective_modulus),
+                        ("contact.kn", kn), ("contact.stiffness_ratio", stiffness_ratio),
+                        ("contact.friction", friction),
+                        ("contact.wall_friction", wall_friction),
+                        ("damping.alpha", damping), ("integration.gravity", gravity),
+                        ("servo.gain", servo_gain),
+                        ("servo.max_velocity", servo_max_velocity)):
+        check_value(name, value, source=source)
+    tc = critical_time_step(radius, density, thickness, stiffness_mode, effective_modulus, kn)
+    if dt is None:
+        dt = check_value("integration.safety_factor", safety_factor, source) * tc
+    elif not (0 < dt <= MAX_SAFETY * tc):
+        raise InputError(
+            f"{dt:.3g} s is above {MAX_SAFETY} sqrt(m_min/k_max) = {MAX_SAFETY * tc:.3g} s, "
+            "where a dense packing is unstable", "dt")
+    skin = float(skin) if skin is not None else 0.4 * float(np.min(radius))
+    check_value("integration.skin", skin / (2.0 * float(np.min(radius))),
+                source=f"{source} skin (m) over the smallest diameter")
+    return float(dt), tc, skin
 
 
 class DEMSystem(Engine):
@@ -130,41 +209,14 @@ class DEMSystem(Engine):
                  stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
                  gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
                  servo_max_velocity=0.5, velocity=None, omega=None, parallel=None):
-        pos = np.array(position, dtype=np.float64, order="C")
-        rad = np.array(radius, dtype=np.float64)
-        wl = np.array(walls, dtype=np.float64)
-        if pos.ndim != 2 or pos.shape[1] != 2:
-            raise InputError(f"must have shape (N, 2), got {pos.shape}", "position")
+        pos, rad, wl = check_disks(position, radius, walls)
         n = pos.shape[0]
-        if rad.shape != (n,):
-            raise InputError(f"must have shape ({n},), got {rad.shape}", "radius")
-        if n < 1:
-            raise InputError("at least one disk is needed", "position")
-        if not np.all(np.isfinite(pos)):
-            raise InputError("has non-finite values", "position")
-        if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
-            raise InputError("every radius must be positive and finite", "radius")
-        if wl.shape != (4,) or not np.all(np.isfinite(wl)):
-            raise InputError("must be 4 finite numbers x_left, x_right, y_bottom, y_top", "walls")
-        if wl[1] <= wl[0] or wl[3] <= wl[2]:
-            raise InputError(f"must have x_left < x_right and y_bottom < y_top, got {wl}", "walls")
-        inside = ((pos[:, 0] > wl[0]) & (pos[:, 0] < wl[1])
-                  & (pos[:, 1] > wl[2]) & (pos[:, 1] < wl[3]))
-        if not inside.all():
-            first = int(np.flatnonzero(~inside)[0])
-            raise InputError(f"disk {first} has its centre outside the walls", "position")
-        # the parameters are judged by the specs of the configuration (one rule each,
-        # wherever a value enters); the message names the parameter
-        for name, value in (("sample.density", density), ("sample.thickness", thickness),
-                            ("contact.stiffness_mode", stiffness_mode),
-                            ("contact.effective_modulus", effective_modulus),
-                            ("contact.kn", kn), ("contact.stiffness_ratio", stiffness_ratio),
-                            ("contact.friction", friction),
-                            ("contact.wall_friction", wall_friction),
-                            ("damping.alpha", damping), ("integration.gravity", gravity),
-                            ("servo.gain", servo_gain),
-                            ("servo.max_velocity", servo_max_velocity)):
-            check_value(name, value, source="DEMSystem")
+        dt, tc, skin = check_parameters(
+            rad, density=density, thickness=thickness, stiffness_mode=stiffness_mode,
+            effective_modulus=effective_modulus, kn=kn, stiffness_ratio=stiffness_ratio,
+            friction=friction, wall_friction=wall_friction, damping=damping, gravity=gravity,
+            servo_gain=servo_gain, servo_max_velocity=servo_max_velocity,
+            safety_factor=safety_factor, dt=dt, skin=skin, source="DEMSystem")
         self.n = n
         self.radius = rad
         self.position = pos
@@ -189,19 +241,9 @@ class DEMSystem(Engine):
         self.gravity = float(gravity)
         self.servo_gain = float(servo_gain)
         self.servo_max_velocity = float(servo_max_velocity)
-        tc = critical_time_step(rad, density, thickness, stiffness_mode, effective_modulus, kn)
         self.critical_dt = tc
-        if dt is None:
-            dt = check_value("integration.safety_factor", safety_factor, "DEMSystem") * tc
-        elif not (0 < dt <= MAX_SAFETY * tc):
-            raise InputError(
-                f"{dt:.3g} s is above {MAX_SAFETY} sqrt(m_min/k_max) = {MAX_SAFETY * tc:.3g} s, "
-                "where a dense packing is unstable", "dt")
-        self.dt = float(dt)
-        self.skin = float(skin) if skin is not None else 0.4 * float(rad.min())
-        # the configuration gives the skin in units of d_min; here it is in metres
-        check_value("integration.skin", self.skin / (2.0 * float(rad.min())),
-                    source="DEMSystem skin (m) over the smallest diameter")
+        self.dt = dt
+        self.skin = skin
         self.wall_mode = np.zeros(4, np.int64)
         self.wall_target = np.zeros(4)
         self.wall_integral_steps = np.zeros(4)

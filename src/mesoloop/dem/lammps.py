@@ -55,7 +55,7 @@ import numpy as np
 from ..errors import InputError
 from ..network.core import rattler_mask
 from . import _mpi
-from .engine import MAX_SAFETY, critical_time_step
+from .engine import check_disks, check_parameters
 from .interface import BlowUpError, Engine, Measurement
 
 __all__ = ["LammpsEngine", "mpiexec_command", "stiffness_types"]
@@ -260,29 +260,18 @@ thickness
                  gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
                  servo_max_velocity=0.5, velocity=None, omega=None, parallel=None,
                  servo_every=1, comm=None, kn_tolerance=0.01):
-        pos, rad, wl = _check_geometry(position, radius, walls)
+        pos, rad, wl = check_disks(position, radius, walls)
         n = pos.shape[0]
-        _check_parameters(density=density, thickness=thickness, stiffness_mode=stiffness_mode,
-                          effective_modulus=effective_modulus, kn=kn,
-                          stiffness_ratio=stiffness_ratio, friction=friction,
-                          wall_friction=wall_friction, damping=damping)
+        dt, tc, skin = check_parameters(
+            rad, density=density, thickness=thickness, stiffness_mode=stiffness_mode,
+            effective_modulus=effective_modulus, kn=kn, stiffness_ratio=stiffness_ratio,
+            friction=friction, wall_friction=wall_friction, damping=damping, gravity=gravity,
+            servo_gain=servo_gain, servo_max_velocity=servo_max_velocity,
+            safety_factor=safety_factor, dt=dt, skin=skin, source="LammpsEngine")
         if int(servo_every) != servo_every or servo_every < 1:
             raise InputError(f"must be a positive integer, got {servo_every!r}", "servo_every")
         if not (0.0 < kn_tolerance < 1.0):
             raise InputError(f"must be in (0, 1), got {kn_tolerance}", "kn_tolerance")
-        tc = critical_time_step(rad, density, thickness, stiffness_mode, effective_modulus, kn)
-        if dt is None:
-            if not 0 < safety_factor <= MAX_SAFETY:
-                raise InputError(f"must be in (0, {MAX_SAFETY}], got {safety_factor}: a larger "
-                                 "time step makes a dense packing unstable", "safety_factor")
-            dt = safety_factor * tc
-        elif not (0 < dt <= MAX_SAFETY * tc):
-            raise InputError(
-                f"{dt:.3g} s is above {MAX_SAFETY} sqrt(m_min/k_max) = {MAX_SAFETY * tc:.3g} s, "
-                "where a dense packing is unstable", "dt")
-        skin = 0.4 * float(rad.min()) if skin is None else float(skin)
-        if not skin > 0:
-            raise InputError(f"must be positive, got {skin}", "skin")
         vel = np.zeros((n, 2)) if velocity is None else np.array(velocity, np.float64).reshape(n, 2)
         om = np.zeros(n) if omega is None else np.array(omega, np.float64).reshape(n)
         self._p = dict(
@@ -978,48 +967,3 @@ thickness
             self.close()
         except Exception:
             pass
-
-
-# ---------------------------------------------------------------------------- checks
-def _check_geometry(position, radius, walls):
-    pos = np.array(position, dtype=np.float64, order="C")
-    rad = np.array(radius, dtype=np.float64)
-    wl = np.array(walls, dtype=np.float64)
-    if pos.ndim != 2 or pos.shape[1] != 2:
-        raise InputError(f"must have shape (N, 2), got {pos.shape}", "position")
-    n = pos.shape[0]
-    if rad.shape != (n,):
-        raise InputError(f"must have shape ({n},), got {rad.shape}", "radius")
-    if n < 1:
-        raise InputError("at least one disk is needed", "position")
-    if not np.all(np.isfinite(pos)):
-        raise InputError("has non-finite values", "position")
-    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
-        raise InputError("every radius must be positive and finite", "radius")
-    if wl.shape != (4,) or not np.all(np.isfinite(wl)):
-        raise InputError("must be 4 finite numbers x_left, x_right, y_bottom, y_top", "walls")
-    if wl[1] <= wl[0] or wl[3] <= wl[2]:
-        raise InputError(f"must have x_left < x_right and y_bottom < y_top, got {wl}", "walls")
-    inside = ((pos[:, 0] > wl[0]) & (pos[:, 0] < wl[1])
-              & (pos[:, 1] > wl[2]) & (pos[:, 1] < wl[3]))
-    if not inside.all():
-        first = int(np.flatnonzero(~inside)[0])
-        raise InputError(f"disk {first} has its centre outside the walls", "position")
-    return pos, rad, wl
-
-
-def _check_parameters(*, density, thickness, stiffness_mode, effective_modulus, kn,
-                      stiffness_ratio, friction, wall_friction, damping):
-    for name, value in (("density", density), ("thickness", thickness),
-                        ("effective_modulus", effective_modulus), ("kn", kn),
-                        ("stiffness_ratio", stiffness_ratio)):
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(f"must be positive, got {value}", name)
-    for name, value in (("friction", friction), ("wall_friction", wall_friction)):
-        if not (math.isfinite(value) and value >= 0):
-            raise InputError(f"must not be below 0, got {value}", name)
-    if not 0 <= damping < 1:
-        raise InputError(f"must be in [0, 1), got {damping}", "damping")
-    if stiffness_mode not in ("deformability", "constant"):
-        raise InputError(f"must be 'deformability' or 'constant', got {stiffness_mode!r}",
-                         "stiffness_mode")
