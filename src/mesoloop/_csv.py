@@ -8,9 +8,10 @@ ragged integer lists (a loop's particle ids) space separated. Text that holds th
 separator, a quote or a line break is quoted as RFC 4180 says (as pandas' minimal quoting
 does). The file is written atomically.
 
-Why not pandas' ``to_csv``: on the loop table of a 1,000,000-contact network it took 3.3 s
-of the ``mesoloop network`` command's time against 0.3 s here (measured when this writer
-was made; ``benchmarks/bench_network.py`` times the whole command).
+Why not pandas' ``to_csv``: on a loop table of 1,000,000 loops (the columns of
+``Loops.columns``, 3 to 8 particle ids a row) it took 23.6 s against 5.7 s here, 4.1 times
+as long (measured 2026-12-16 on 2 cores that were busy with other work; the ratio is what
+counts), and it needs the id lists as a million Python strings first.
 """
 
 import numpy as np

@@ -114,9 +114,14 @@ def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=
     loops = find_loops(net)
     eu = euler_check(net, loops)
     base = {"snapshot": stem}
-    for key in (*_MACRO, *scalars):
+    for key in _MACRO:
         value = net.meta.get(key)
         base[key] = float(value) if value is not None else np.nan
+    for key in scalars:
+        value = net.meta.get(key)
+        # a step stays an integer in the table; a missing scalar is NaN
+        base[key] = (np.nan if value is None else
+                     int(value) if isinstance(value, (int, np.integer)) else float(value))
     base.update(n_particles=net.n_particles, n_contacts=net.n_contacts,
                 n_rattlers=net.n_rattlers, coordination_number=net.coordination_number,
                 mechanical_coordination_number=net.mechanical_coordination_number,
