@@ -48,6 +48,7 @@ from .._tables import check_text, read_table
 from ..errors import InputError
 from .core import ContactNetwork
 from .readers import (
+    _atom_columns,
     _box,
     _finish,
     _frame_name,
@@ -451,29 +452,7 @@ def _dump_atoms(path, k):
     cols, tab = _lammps_rows(items, fr, path, integer=("id",), numeric=coords)
     if "id" not in cols:
         raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'id' column", path)
-    for xs, ys, scaled in (("x", "y", False), ("xu", "yu", False), ("xs", "ys", True)):
-        if xs in cols and ys in cols:
-            pos = tab[[xs, ys]].to_numpy(dtype=np.float64).reshape(-1, 2)
-            if scaled:
-                span = bounds[:, 1] - bounds[:, 0]
-                pos = np.column_stack([bounds[0, 0] + pos[:, 0] * span[0] + pos[:, 1] * shift,
-                                       bounds[1, 0] + pos[:, 1] * span[1]])
-            break
-    else:
-        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no x y (or xu yu, xs "
-                         "ys) columns", path)
-    if "radius" in cols:
-        rad = tab["radius"].to_numpy(dtype=np.float64)
-    elif "diameter" in cols:
-        rad = 0.5 * tab["diameter"].to_numpy(dtype=np.float64)
-    else:
-        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'radius' or "
-                         "'diameter' column", path)
-    pid = tab["id"].to_numpy(dtype=np.int64) if len(tab) else np.zeros(0, np.int64)
-    if len(pid) and rad.min() <= 0:
-        j = int(np.argmin(rad))
-        raise InputError(f"{_frame_name(fr)}: atom id {pid[j]} has radius {rad[j]:g}; "
-                         "radii must be > 0", path)
+    pid, pos, rad = _atom_columns(cols, tab, bounds, shift, fr, path)
     _ids_to_index(pid, path)
     if cell is not None and not np.all(cell > 0):
         # periodic in one direction only (``pp fm``, say): a period in the other direction

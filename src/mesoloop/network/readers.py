@@ -342,6 +342,45 @@ def _box(fr, path):
     return flags, bounds
 
 
+def _atom_columns(cols, tab, bounds, shift, fr, path):
+    """Ids, positions (x y, xu yu, or scaled xs ys) and radii of a dump's ATOMS section.
+
+    ``bounds`` (2, 2) are the box's lo/hi in x and y and ``shift`` its xy tilt (scaled
+    coordinates of a triclinic box map to x = lo + s_x L_x + s_y xy). Radii come from
+    ``radius`` or ``diameter`` and must be positive.
+
+    Returns
+    -------
+    pid : (N,) int64
+    pos : (N, 2) float
+    rad : (N,) float
+    """
+    for xs, ys, scaled in (("x", "y", False), ("xu", "yu", False), ("xs", "ys", True)):
+        if xs in cols and ys in cols:
+            pos = tab[[xs, ys]].to_numpy(dtype=np.float64).reshape(-1, 2)
+            if scaled:
+                span = bounds[:, 1] - bounds[:, 0]
+                pos = np.column_stack([bounds[0, 0] + pos[:, 0] * span[0] + pos[:, 1] * shift,
+                                       bounds[1, 0] + pos[:, 1] * span[1]])
+            break
+    else:
+        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no x y (or xu yu, xs ys) "
+                         "columns", path)
+    if "radius" in cols:
+        rad = tab["radius"].to_numpy(dtype=np.float64)
+    elif "diameter" in cols:
+        rad = 0.5 * tab["diameter"].to_numpy(dtype=np.float64)
+    else:
+        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'radius' or "
+                         "'diameter' column", path)
+    pid = tab["id"].to_numpy(dtype=np.int64) if len(tab) else np.zeros(0, np.int64)
+    if len(pid) and rad.min() <= 0:
+        k = int(np.argmin(rad))
+        raise InputError(f"{_frame_name(fr)}: atom id {pid[k]} has radius {rad[k]:g}; radii "
+                         "must be > 0", path)
+    return pid, pos, rad
+
+
 def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
                      force_column=None):
     """Read a LAMMPS text dump of atoms and, optionally, a local dump of contacts.
@@ -382,26 +421,7 @@ def read_lammps_dump(atoms, contacts=None, *, frame=-1, pair_columns=None,
     cols, tab = _lammps_rows(items, fr, atoms, integer=("id",), numeric=coords)
     if "id" not in cols:
         raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'id' column", atoms)
-    for xs, ys, scaled in (("x", "y", False), ("xu", "yu", False), ("xs", "ys", True)):
-        if xs in cols and ys in cols:
-            pos = tab[[xs, ys]].to_numpy(dtype=np.float64)
-            if scaled:
-                pos = bounds[:, 0] + pos * (bounds[:, 1] - bounds[:, 0])
-            break
-    else:
-        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no x y (or xu yu, xs ys) "
-                         "columns", atoms)
-    if "radius" in cols:
-        rad = tab["radius"].to_numpy(dtype=np.float64)
-    elif "diameter" in cols:
-        rad = 0.5 * tab["diameter"].to_numpy(dtype=np.float64)
-    else:
-        raise InputError(f"{_frame_name(fr)}: the ATOMS section has no 'radius' or "
-                         "'diameter' column", atoms)
-    pid = tab["id"].to_numpy(dtype=np.int64)
-    if len(pid) and rad.min() <= 0:
-        k = int(np.argmin(rad))
-        raise InputError(f"atom id {pid[k]} has radius {rad[k]:g}; radii must be > 0", atoms)
+    pid, pos, rad = _atom_columns(cols, tab, bounds, 0.0, fr, atoms)
     _ids_to_index(pid, atoms)
     cell = None
     if len(flags) >= 2 and flags[0] == "pp" and flags[1] == "pp":
