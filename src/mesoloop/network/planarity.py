@@ -262,6 +262,20 @@ _gather_serial = njit(cache=True)(_gather.py_func)
 _PARALLEL_MIN = 50_000
 
 
+@njit(cache=True, inline="always")
+def _push(out, found, s1, s2, state):
+    """Row ``found`` of the hit table ``out`` (K, 3) set to (s1, s2, state), doubling the
+    table when full; returns the table (grown or not)."""
+    if found == len(out):
+        grown = np.empty((2 * len(out), 3), dtype=np.int64)
+        grown[:found] = out
+        out = grown
+    out[found, 0] = s1
+    out[found, 1] = s2
+    out[found, 2] = state
+    return out
+
+
 @njit(cache=True)
 def _long_vs_short(long_idx, order, start, x0, y0, h, nx, ny, xy, box, ends, edge, orig):
     """Hits between each long segment and the short ones in the bins it covers."""
@@ -284,13 +298,7 @@ def _long_vs_short(long_idx, order, start, x0, y0, h, nx, ny, xy, box, ends, edg
                         continue
                     state = _test_pair(s1, s2, xy, ends)
                     if state:
-                        if found == len(out):
-                            grown = np.empty((2 * len(out), 3), dtype=np.int64)
-                            grown[:found] = out
-                            out = grown
-                        out[found, 0] = s1
-                        out[found, 1] = s2
-                        out[found, 2] = state
+                        out = _push(out, found, s1, s2, state)
                         found += 1
     return out[:found]
 
@@ -309,13 +317,7 @@ def _all_pairs(idx, xy, box, ends, edge, orig):
                 continue
             state = _test_pair(s1, s2, xy, ends)
             if state:
-                if found == len(out):
-                    grown = np.empty((2 * len(out), 3), dtype=np.int64)
-                    grown[:found] = out
-                    out = grown
-                out[found, 0] = s1
-                out[found, 1] = s2
-                out[found, 2] = state
+                out = _push(out, found, s1, s2, state)
                 found += 1
     return out[:found]
 
