@@ -488,17 +488,11 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
                       progress=progress, engine=engine, start_from=start_from)
     if res.status == "interrupted":
         _interrupted(res, f"mesoloop simulate --resume {run_dir}")
-    if not _rank_zero(engine):
+    if not res.writes:
         return
     last = res.history.iloc[-1] if len(res.history) else None
     where = "" if last is None else f", axial strain {last['axial_strain']:.4f}, q {last['q']:.1f} Pa"
     click.echo(f"{res.status}: {res.steps} steps{where}, {res.wall_time:.1f} s; run in {run_dir}")
-
-
-def _rank_zero(engine):
-    from .dem.biaxial import _engine_class
-
-    return _engine_class(engine).writes_files()
 
 
 @main.command("export")
@@ -634,6 +628,6 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
     sim = res.simulation
     if sim.status == "interrupted":
         _interrupted(sim, f"mesoloop run --resume -o {out}")
-    if sim.status == "max_steps" and _rank_zero(engine):
+    if sim.status == "max_steps" and sim.writes:
         click.echo(f"stopped at {sim.steps} steps (--max-steps); carry on with: "
                    f"mesoloop run --resume -o {out}")

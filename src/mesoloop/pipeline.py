@@ -444,9 +444,7 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
     out = StudyResult(run, sim)
     if sim.status != "finished":
         return out
-    from .dem.interface import Engine
-
-    if engine != "builtin" and not _writes(engine, Engine):
+    if not sim.writes:
         return out  # an MPI rank other than 0: rank 0 does the rest
     echo(f"simulation {sim.status}: {sim.steps} steps, {sim.wall_time:.1f} s")
     with rundir.RunLock(run, "run"):
@@ -460,10 +458,3 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
         out.report = write_report(run, method=method)
         echo(f"wrote {out.report}")
     return out
-
-
-def _writes(engine, base):
-    from .dem.biaxial import _engine_class
-
-    cls = _engine_class(engine)
-    return cls.writes_files() if issubclass(cls, base) else True

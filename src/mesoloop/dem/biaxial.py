@@ -82,6 +82,8 @@ class BiaxialResult:
         The signal that interrupted the run (``signal.SIGINT`` or ``signal.SIGTERM``).
     engine : str
         The engine that ran.
+    writes : bool
+        Whether this process wrote the run's files (False on MPI ranks other than 0).
     """
 
     run_dir: Path
@@ -91,6 +93,7 @@ class BiaxialResult:
     wall_time: float
     signal: int = None
     engine: str = "builtin"
+    writes: bool = True
 
 
 def record_strains(config):
@@ -571,7 +574,7 @@ def _run(driver, config, max_steps, progress, t_start):
     return BiaxialResult(run_dir=driver.run_dir, status=status, steps=driver.system.step_count,
                          history=driver.history_frame(),
                          wall_time=time.perf_counter() - t_start, signal=flag["signal"],
-                         engine=driver.engine_name)
+                         engine=driver.engine_name, writes=driver.writes)
 
 
 def _loop(driver, config, max_steps, flag, bar):
