@@ -20,7 +20,10 @@ Use: ``yade -n -x docs/yade_export.py`` (writes into the current folder), or cop
 
 import os
 
-from yade import *  # O, utils, Sphere and the engines: run inside YADE
+# asked before the star import, which rebinds __name__ to "yade" (seen in YADE 2023.02a)
+_RUN_AS_SCRIPT = __name__ == "__main__"
+
+from yade import *  # noqa: E402,F403  O, utils, Sphere and the engines: run inside YADE
 
 PARTICLES = "yade_particles.csv"
 CONTACTS = "yade_contacts.csv"
@@ -60,15 +63,22 @@ def export(folder="."):
 
 
 def _demo():
-    """A small 2D-like sample settling onto a floor, exported every 2000 iterations."""
+    """200 spheres (2D-like, frictional) settling into a box under gravity, exported every
+    6000 iterations: a pile with contacts in every direction (hence loops), at rest by
+    the last export (unbalanced force about 1e-11)."""
     import random
 
     random.seed(1)
     O.materials.append(FrictMat(young=1e8, poisson=0.3, frictionAngle=0.5, density=2600))
-    O.bodies.append(utils.box((0.5, -0.05, 0), (0.6, 0.05, 0.1), fixed=True))
+    # floor and two side walls, 0.3 m apart
+    O.bodies.append(utils.box((0.15, -0.05, 0), (0.25, 0.05, 0.1), fixed=True))
+    O.bodies.append(utils.box((-0.05, 0.4, 0), (0.05, 0.45, 0.1), fixed=True))
+    O.bodies.append(utils.box((0.35, 0.4, 0), (0.05, 0.45, 0.1), fixed=True))
     for k in range(200):
+        row, col = divmod(k, 11)
         r = random.uniform(0.008, 0.012)
-        s = utils.sphere((0.05 + 0.03 * (k % 30), 0.02 + 0.03 * (k // 30), 0), r)
+        x = 0.02 + 0.026 * col + (0.013 if row % 2 else 0.0)
+        s = utils.sphere((x, 0.015 + 0.026 * row, 0), r)
         s.state.blockedDOFs = "zXY"
         O.bodies.append(s)
     O.engines = [
@@ -79,10 +89,11 @@ def _demo():
                         [Law2_ScGeom_FrictPhys_CundallStrack()]),
         GlobalStiffnessTimeStepper(timestepSafetyCoefficient=0.8),
         NewtonIntegrator(gravity=(0, -9.81, 0), damping=0.4),
-        PyRunner(command="export()", iterPeriod=2000),
+        PyRunner(command="export()", iterPeriod=6000),
     ]
-    O.run(20000, True)
+    O.run(60000, True)
+    export()  # the state at rest: the runner last ran at iteration 54000
 
 
-if __name__ == "__main__":
+if _RUN_AS_SCRIPT:
     _demo()
