@@ -88,15 +88,16 @@ def isotropic_packing(n, path, seed=0):
     return m
 
 
-def biaxial_curve(engine, strain_max, every=0.001):
+def biaxial_curve(engine, strain_max, every=0.001, velocity=0.05):
     """Drive ``engine`` (at rest, isotropic) through the biaxial loading; rows every ``every``.
 
-    Side walls servo at SIGMA0 (PI law, 50 steps), bottom fixed, top down at 0.05 m/s,
+    Side walls servo at SIGMA0 (PI law, 50 steps), bottom fixed, top down at ``velocity``,
     friction 0.5, damping 0.7 (the engine's). A row at the first step past each multiple of
     ``every`` of axial strain (``stop_height``): axial strain, volumetric strain, sigma1 (top
     wall), sigma3 (mean of the side walls), the Love stress's xx and yy.
     """
-    engine.set_walls(*WALLS)
+    modes, targets, isteps = WALLS
+    engine.set_walls(modes, targets[:3] + [-velocity], isteps)
     w = np.array(engine.walls)
     h0, w0 = w[3] - w[2], w[1] - w[0]
     rows = []
@@ -113,15 +114,37 @@ def biaxial_curve(engine, strain_max, every=0.001):
     return np.array(rows)
 
 
-def validate(n, strain_max, packing_path=None):
+def lammps_curve(path, strain_max, velocity, out):
+    """``--curve`` worker (under mpiexec): the LAMMPS engine's biaxial curve from the
+    packing ``path``, saved by rank 0 to ``out``."""
+    from mesoloop.dem.lammps import LammpsEngine
+    d = np.load(path)
+    e = LammpsEngine(d["position"], d["radius"], d["walls"], dt=float(d["dt"]), **OPTIONS)
+    try:
+        c = biaxial_curve(e, strain_max, velocity=velocity)
+        if e.writes_files():
+            np.save(out, c)
+    finally:
+        e.close()
+
+
+def _compare(x, y):
+    """RMS difference of two curves in % of the larger peak."""
+    return float(100 * np.sqrt(np.mean((x - y) ** 2)) / max(np.abs(x).max(), np.abs(y).max()))
+
+
+def validate(n, strain_max, packing_path=None, velocity=0.05, ranks2=True, plot=None):
     """Both engines from one isotropic packing through the biaxial loading: the differences.
 
     As a yardstick for what chaos alone does, the built-in engine runs a second time from the
     same packing with every centre moved by 1e-9 of the smallest diameter in a random
     direction: the RMS difference between those two runs of one model is the noise floor.
+    With ``ranks2`` the LAMMPS engine also runs on 2 MPI ranks (this script under the mpich
+    wheel's mpiexec), compared with its 1-rank run: the same rows, and the differences.
+    ``plot``: a PNG of the engines' curves.
     """
     from mesoloop.dem import DEMSystem
-    from mesoloop.dem.lammps import LammpsEngine
+    from mesoloop.dem.lammps import LammpsEngine, mpiexec_command
     with tempfile.TemporaryDirectory() as tmp:
         path = packing_path or os.path.join(tmp, "iso.npz")
         t = time.perf_counter()
@@ -145,10 +168,22 @@ def validate(n, strain_max, packing_path=None):
                 ("lammps", lambda: LammpsEngine(*args, dt=float(d["dt"]), **OPTIONS))):
             t = time.perf_counter()
             e = make()
-            curves[name] = biaxial_curve(e, strain_max)
+            curves[name] = biaxial_curve(e, strain_max, velocity=velocity)
             if name == "lammps":
                 e.close()
             print(f"  {name}: {curves[name][-1, 6]:.0f} steps in {time.perf_counter() - t:.0f} s")
+        if ranks2:
+            t = time.perf_counter()
+            out = os.path.join(tmp, "curve2.npy")
+            cmd = mpiexec_command(2, [sys.executable, os.path.abspath(__file__), "--curve", path,
+                                      "--strain", str(strain_max), "--velocity", str(velocity),
+                                      "--out", out])
+            r = subprocess.run(cmd, check=False, capture_output=True, text=True)
+            if r.returncode != 0:
+                raise SystemExit(f"the 2-rank run failed:\n{r.stderr[-3000:]}")
+            curves["lammps, 2 ranks"] = np.load(out)
+            print(f"  lammps, 2 ranks: {curves['lammps, 2 ranks'][-1, 6]:.0f} steps in "
+                  f"{time.perf_counter() - t:.0f} s")
     b, lm = curves["builtin"], curves["lammps"]
     # per run: q/sigma3 from the walls, from the Love stress, volumetric strain, sigma3
     out = {name: ((c[:, 2] - c[:, 3]) / c[:, 3], (c[:, 5] - c[:, 4]) / c[:, 4], c[:, 1], c[:, 3])
@@ -160,20 +195,55 @@ def validate(n, strain_max, packing_path=None):
               f"            {out['builtin'][1][r]:8.3f} {out['lammps'][1][r]:8.3f}"
               f"           {100 * b[r, 1]:7.3f} {100 * lm[r, 1]:7.3f}"
               f"        {b[r, 3] / 1e3:7.2f} {lm[r, 3] / 1e3:7.2f}")
-    result = {"n_particles": n, "strain_max": strain_max, "rows": int(b.shape[0])}
+    result = {"n_particles": n, "strain_max": strain_max, "velocity": velocity,
+              "rows": int(b.shape[0]), "steps": {k: int(c[-1, 6]) for k, c in curves.items()}}
     for key, k in (("q_over_s3_wall", 0), ("q_over_s3_love", 1), ("volumetric_strain", 2)):
         x, y, z = out["builtin"][k], out["lammps"][k], out["builtin, perturbed"][k]
-        peak = max(np.abs(x).max(), np.abs(y).max())
-        result[f"{key}_rms_diff_pct_of_peak"] = float(100 * np.sqrt(np.mean((x - y) ** 2)) / peak)
-        result[f"{key}_noise_floor_pct_of_peak"] = float(
-            100 * np.sqrt(np.mean((x - z) ** 2)) / max(np.abs(x).max(), np.abs(z).max()))
+        result[f"{key}_rms_diff_pct_of_peak"] = _compare(x, y)
+        result[f"{key}_noise_floor_pct_of_peak"] = _compare(x, z)
         result[f"{key}_peak_builtin"] = float(np.abs(x).max())
         result[f"{key}_peak_lammps"] = float(np.abs(y).max())
+        if ranks2:
+            result[f"{key}_rms_diff_1_vs_2_ranks_pct_of_peak"] = _compare(
+                y, out["lammps, 2 ranks"][k])
+    if ranks2:
+        c2 = curves["lammps, 2 ranks"]
+        # the rows are taken at the first step past each strain: the same steps, or not
+        result["same_rows_1_vs_2_ranks"] = bool(c2.shape == lm.shape
+                                                and np.array_equal(c2[:, 6], lm[:, 6]))
     for name in ("builtin", "lammps"):
         s3 = out[name][3]
         result[f"sigma3_max_dev_pct_{name}"] = float(100 * np.abs(s3 / SIGMA0 - 1).max())
         result[f"sigma3_rms_dev_pct_{name}"] = float(100 * np.sqrt(np.mean((s3 / SIGMA0 - 1) ** 2)))
+    if plot:
+        _plot(curves, out, n, velocity, plot)
     return result
+
+
+def _plot(curves, out, n, velocity, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), constrained_layout=True)
+    style = {"builtin": ("C0", "-"), "builtin, perturbed": ("0.6", ":"),
+             "lammps": ("C3", "--"), "lammps, 2 ranks": ("C2", "-.")}
+    labels = ("q / $\\sigma_3$ (top wall, side walls)", "q / $\\sigma_3$ (Love stress)",
+              "volumetric strain (%)")
+    for name, c in curves.items():
+        col, ls = style[name]
+        ea = 100 * c[:, 0]
+        for ax, k in zip(axes, range(3)):
+            y = out[name][k] * (100 if k == 2 else 1)
+            ax.plot(ea, y, ls, color=col, lw=1.4, label=name)
+    for ax, lab in zip(axes, labels):
+        ax.set_xlabel("axial strain (%)")
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{n} disks, one packing, top wall at {velocity} m/s: built-in engine and "
+                 "LAMMPS", fontsize=10)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main():
@@ -187,10 +257,19 @@ def main():
     ap.add_argument("--strain", type=float, default=0.03, help="axial strain of --validate")
     ap.add_argument("--packing", help="--validate: the isotropic packing's npz (made and kept "
                                       "there if missing)")
+    ap.add_argument("--velocity", type=float, default=0.05,
+                    help="--validate: speed of the top wall, m/s (default 0.05, the paper's)")
+    ap.add_argument("--plot", help="--validate: write a PNG of the curves there")
     ap.add_argument("--worker", metavar="NPZ", help=argparse.SUPPRESS)
+    ap.add_argument("--curve", metavar="NPZ", help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.curve:
+        lammps_curve(args.curve, args.strain, args.velocity, args.out)
+        return
     if args.validate:
-        print(json.dumps(validate(args.particles, args.strain, args.packing)))
+        print(json.dumps(validate(args.particles, args.strain, args.packing, args.velocity,
+                                  not args.no_2rank, args.plot)))
         return
     if args.worker:
         (rate, cpu), ranks = lammps_rate(args.worker, args.steps)
