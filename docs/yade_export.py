@@ -64,8 +64,8 @@ def export(folder="."):
 
 def _demo():
     """200 spheres (2D-like, frictional) settling into a box under gravity, exported every
-    6000 iterations: a pile with contacts in every direction (hence loops), at rest by
-    the last export (unbalanced force about 1e-11)."""
+    6000 iterations until at rest (YADE's unbalanced force below 1e-8, 10 frames at least):
+    a pile with contacts in every direction, hence loops."""
     import random
 
     random.seed(1)
@@ -89,10 +89,13 @@ def _demo():
                         [Law2_ScGeom_FrictPhys_CundallStrack()]),
         GlobalStiffnessTimeStepper(timestepSafetyCoefficient=0.8),
         NewtonIntegrator(gravity=(0, -9.81, 0), damping=0.4),
-        PyRunner(command="export()", iterPeriod=6000),
     ]
-    O.run(60000, True)
-    export()  # the state at rest: the runner last ran at iteration 54000
+    # export every 6000 iterations until the pile is at rest (at least 10 frames)
+    for k in range(100):
+        O.run(6000, True)
+        export()
+        if k >= 9 and utils.unbalancedForce() < 1e-8:
+            break
 
 
 if _RUN_AS_SCRIPT:

@@ -58,9 +58,10 @@ def _residuals(net, shear_sign):
 
 def test_the_script_runs_in_yade_and_its_frames_read(exported):
     frames = list_frames("yade", [exported])
-    assert [f.step for f in frames] == list(range(6000, 60001, 6000))
+    steps = [f.step for f in frames]
+    assert len(steps) >= 10 and steps == list(range(6000, 6000 * len(steps) + 1, 6000))
     net = read_frame("yade", [exported])
-    assert net.meta["step"] == 60000
+    assert net.meta["step"] == steps[-1]
     assert net.n_particles == 200
     assert net.n_wall_contacts > 10  # the pile stands on the floor and leans on the sides
     loops = find_loops(net)
@@ -72,7 +73,7 @@ def test_the_exported_forces_balance_each_sphere_at_rest(exported):
     net = read_frame("yade", [exported])
     # the spheres touching a wall carry a force whose direction the export does not give
     raw = pd.read_csv(exported / "yade_contacts.csv")
-    walled = raw[(raw["iter"] == 60000) & (raw["id2"] < 0)]["id1"]
+    walled = raw[(raw["iter"] == net.meta["step"]) & (raw["id2"] < 0)]["id1"]
     on_wall = np.isin(net.ids, walled.to_numpy())
     right = _residuals(net, +1.0)[~on_wall]
     wrong = _residuals(net, -1.0)[~on_wall]
