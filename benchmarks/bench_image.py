@@ -115,12 +115,19 @@ for line in open("/proc/self/status"):
 """
 
 
+# The children run with Python's bytecode cache on, as a user's interpreter does: with
+# PYTHONDONTWRITEBYTECODE set (as on some shared machines) an editable install's modules
+# would be compiled from source at every start (0.15 s for mesoloop's), while the
+# site-packages of the Harris script were compiled once at install.
+_ENV = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _run(cmd):
     """Run ``cmd``; (wall s, CPU s (user + system) of that child alone, its stdout)."""
     import os
 
     t = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_ENV)
     # wait4 gives this child's own CPU time (RUSAGE_CHILDREN would mix all children); its
     # ru_maxrss is not used: a child started by vfork and exec inherits our own peak. The
     # outputs are small (a line or two), so reading them after the wait cannot block.

@@ -16,13 +16,7 @@ The package is organised in layers (see the project's design notes):
 Importing :mod:`mesoloop` loads no compiled kernel and changes no global state.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
+from ._version import __version__
 from .errors import InputError
-
-try:
-    __version__ = version("mesoloop")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
 
 __all__ = ["InputError", "__version__"]

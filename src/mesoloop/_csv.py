@@ -189,7 +189,7 @@ def _quote(text):
     return text
 
 
-def write_columns(path, columns):
+def write_columns(path, columns, durable=False):
     """Write a table as CSV (header row, no index) atomically.
 
     Parameters
@@ -198,6 +198,8 @@ def write_columns(path, columns):
     columns : list of (str, array_like or IdLists)
         Column name and values: integer, float, bool or string arrays of one length, or at
         most one :class:`IdLists`.
+    durable : bool
+        Flush the file and its folder to disk before returning (``_io.write_bytes``).
     """
     names = [name for name, _ in columns]
     n = len(columns[0][1]) if columns else 0
@@ -236,4 +238,4 @@ def write_columns(path, columns):
     width = 24 * ncol + 16
     body = _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, n, width)
     write_bytes(path, (",".join(_quote(str(n)) for n in names) + "\n").encode()
-                + body.tobytes())
+                + body.tobytes(), durable)

@@ -7,7 +7,17 @@ order with their task's index, so that the caller can keep the input order in wh
 writes (the outputs are then the same bytes whatever the parallelism).
 """
 
-__all__ = ["map_tasks"]
+import os
+
+__all__ = ["default_jobs", "map_tasks"]
+
+
+def default_jobs():
+    """The number of processes analyses use by default: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on every system
+        return max(1, os.cpu_count() or 1)
 
 
 def map_tasks(func, tasks, collect, *, jobs=1, dask=None):

@@ -34,9 +34,22 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .errors import InputError
+
+
+class _Pandas:
+    """pandas, imported at its first use: the network readers (and through them the image
+    command) import this module, mostly without reading a table with it, and pandas is
+    about a tenth of a whole ``mesoloop image`` process."""
+
+    def __getattr__(self, name):
+        import pandas
+
+        return getattr(pandas, name)
+
+
+pd = _Pandas()
 
 __all__ = ["MAX_LINE_BYTES", "check_text", "key_float", "parse_table", "read_key_values",
            "read_table", "to_floats", "to_integers"]

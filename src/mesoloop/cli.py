@@ -51,7 +51,7 @@ class _Group(click.Group):
 
 
 def _default_jobs():
-    from .pipeline import default_jobs
+    from ._parallel import default_jobs
 
     return default_jobs()
 
@@ -347,21 +347,21 @@ def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_bord
                                      margin_px=truth_margin)
 
     lines = "auto" if invert is None else ("light" if invert else "dark")
-    table, failures = process_images(
+    rows, failures = process_images(
         images, out, truth=truth_fn, steps=steps, compare=compare,
         include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
-        dask=dask_address, lines=lines,
+        dask=dask_address, as_frame=False, lines=lines,
         min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten)
     from .rundir import LOOP_TYPES, NUMBER_COLUMNS
 
-    for _, row in table.iterrows():
+    for row in rows:
         click.echo(f"{row['stem']}: {row['n_loops']} loops ({row['sides_definition']} "
                    "sides): " + ", ".join(f"{t} {100 * row[c]:.1f}%"
                                           for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
-    if len(table):
-        click.echo(f"wrote {len(table)} image(s) to {out} (indexes.csv)")
+    if rows:
+        click.echo(f"wrote {len(rows)} image(s) to {out} (indexes.csv)")
     if failures:
-        click.echo(f"mesoloop: {len(failures)} of {len(failures) + len(table)} input(s) "
+        click.echo(f"mesoloop: {len(failures)} of {len(failures) + len(rows)} input(s) "
                    "failed", err=True)
         sys.exit(2)
 

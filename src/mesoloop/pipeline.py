@@ -34,7 +34,6 @@ missing.
 """
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +43,7 @@ import pandas as pd
 from . import rundir
 from ._csv import write_columns
 from ._io import provenance, write_csv, write_json
+from ._parallel import default_jobs
 from ._progress import progress_bar, progress_write
 from .errors import InputError
 from .indexes import index_columns, loop_indexes
@@ -60,14 +60,6 @@ STRAIN_SLACK = 1e-4
 
 #: Scalars of a snapshot copied into its rows of ``indexes.csv``.
 _MACRO = rundir.MACRO_COLUMNS
-
-
-def default_jobs():
-    """The number of processes analyses use by default: the cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on every system
-        return max(1, os.cpu_count() or 1)
 
 
 def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,

@@ -124,7 +124,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         is named and ``indexes.csv`` is not written.
     """
     from .network.formats import iter_frames, list_frames
-    from .pipeline import default_jobs
+    from ._parallel import default_jobs
 
     out = Path(out)
     jobs = default_jobs() if jobs is None else int(jobs)

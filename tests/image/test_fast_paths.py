@@ -217,3 +217,37 @@ def test_default_run_needs_no_heavy_scipy_modules(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_image_command_imports_neither_pandas_nor_heavy_scipy(tmp_path):
+    # pandas alone is about a tenth of a whole 'mesoloop image' on a 16 Mpx image; the
+    # command writes its tables without it, also for an image that mesoloop rendered
+    # (whose pixel mapping brings in the network package)
+    from mesoloop.network import render_network
+    from mesoloop.testing import synthetic_network
+
+    plain = tmp_path / "g.png"
+    Image.fromarray(255 - grid(4, 22, 12, 2)[2]).save(plain)
+    rendered = tmp_path / "net.png"
+    render_network(synthetic_network(6, 6, seed=3), px_per_m=20.0).save(rendered)
+    code = (
+        "import atexit, runpy, sys\n"
+        "names = ('pandas', 'scipy.ndimage', 'scipy.spatial', 'scipy.sparse', 'matplotlib')\n"
+        "atexit.register(lambda: print('LOADED', [m for m in names if m in sys.modules]))\n"
+        f"sys.argv = ['mesoloop', 'image', {str(plain)!r}, {str(rendered)!r}, '-o',\n"
+        f"            {str(tmp_path / 'out')!r}, '--no-progress', '--jobs', '1']\n"
+        "runpy.run_module('mesoloop', run_name='__main__')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "LOADED []"
+    # and what it wrote reads back as the tables pandas would have written
+    import pandas as pd
+
+    for stem in ("g", "net"):
+        loops = pd.read_csv(tmp_path / "out" / stem / "loops.csv")
+        assert list(loops.columns[:3]) == ["loop_id", "sides", "junction_sides"]
+        assert loops["loop_id"].tolist() == list(range(1, len(loops) + 1))
+    idx = pd.read_csv(tmp_path / "out" / "indexes.csv")
+    assert idx["stem"].tolist() == ["g", "net"] and (idx["n_loops"] > 0).all()
+    assert np.allclose(idx[["omega_3", "omega_4", "omega_5", "omega_6+"]].sum(axis=1), 1.0)

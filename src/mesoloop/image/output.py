@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
+from .._csv import write_columns
 from .._io import provenance, write_bytes, write_csv, write_json
 from ..errors import InputError
 from ..indexes import index_columns
@@ -43,10 +43,11 @@ def summarize(result, *, include_border=False):
     """
     from ..indexes import loop_indexes
 
-    t = result.table
-    use = np.ones(len(t), bool) if include_border else ~t["border"].to_numpy()
-    area = t["area"].to_numpy() if result.px_per_m else t["area_px"].to_numpy()
-    idx = loop_indexes(t["sides"].to_numpy(), area.astype(float), include=use)
+    t = result.columns
+    n = result.n_loops
+    use = np.ones(n, bool) if include_border else ~t["border"]
+    area = t["area"] if result.px_per_m else t["area_px"]
+    idx = loop_indexes(t["sides"], area.astype(float), include=use)
     h, w = result.shape
     return {
         "image": result.source,
@@ -56,7 +57,7 @@ def summarize(result, *, include_border=False):
         "n_border": int(t["border"].sum()),
         "n_outer": int(len(result.outer)),
         "border_included": bool(include_border),
-        "sides_definition": (t["sides_definition"].iloc[0] if len(t) else
+        "sides_definition": (str(t["sides_definition"][0]) if n else
                              ("particles" if result.params.get("bends") else "junction")),
         "number_fraction": idx["number_fraction"],
         "area_fraction": idx["area_fraction"],
@@ -64,7 +65,7 @@ def summarize(result, *, include_border=False):
         "area_unit": "m^2" if result.px_per_m else "px",
         "area_total": idx["area_total"],
         "n_corners": int(len(result.corners)),
-        "n_bends": int(t["bends"].sum()) if len(t) else 0,
+        "n_bends": int(t["bends"].sum()) if n else 0,
         "threshold": result.threshold,
         "inverted": bool(result.inverted),
         "line_width_px": result.params.get("line_width_px"),
@@ -74,10 +75,10 @@ def summarize(result, *, include_border=False):
 def _colour_table(result):
     n = int(result.labels.max())
     lut = np.zeros((n + 1, 3), np.uint8)
-    t = result.table
+    t = result.columns
     for typ, col in TYPE_COLOURS.items():
-        lut[t["label"].to_numpy()[t["type"].to_numpy() == typ]] = col
-    lut[t["label"].to_numpy()[t["border"].to_numpy()]] = _BORDER
+        lut[t["label"][t["type"] == typ]] = col
+    lut[t["label"][t["border"]]] = _BORDER
     lut[result.outer] = _OUTER
     return lut
 
@@ -179,8 +180,8 @@ def step_images(result, probe=None):
     img5.reshape(-1, 3)[result.corner_pixels] = clut[result.corner_ids % len(clut)]
     out["V"] = img5
     recv = np.zeros(n + 1, np.int64)
-    t = result.table
-    recv[t["label"].to_numpy()] = t["junction_sides"].to_numpy()
+    t = result.columns
+    recv[t["label"]] = t["junction_sides"]
     shade = np.clip(40 + 30 * recv, 0, 255).astype(np.uint8)
     img6 = np.repeat(shade[lab][..., None], 3, axis=2)
     img6.reshape(-1, 3)[result.corner_pixels] = (255, 0, 0)
@@ -312,7 +313,7 @@ def write_results(result, outdir, *, steps=False, compare=False, truth=None,
     outdir = Path(outdir)
     summary = summarize(result, include_border=include_border)
     files = {}
-    table = result.table.drop(columns=["label"])
+    table = [(name, col) for name, col in result.columns.items() if name != "label"]
     files["overlay.png"] = _png_bytes(*overlay_image(result, indexed=True))
     if steps:
         for k, img in step_images(result).items():
@@ -332,7 +333,7 @@ def write_results(result, outdir, *, steps=False, compare=False, truth=None,
         summary["compare"] = cmp
     summary["provenance"] = provenance(**(parameters or {}), **result.params)
     outdir.mkdir(parents=True, exist_ok=True)
-    write_csv(outdir / "loops.csv", table)
+    write_columns(outdir / "loops.csv", table)
     for name, data in files.items():
         write_bytes(outdir / name, data)
     if per_loop is not None:
@@ -426,9 +427,22 @@ def _image_task(path, stem, out, truth, steps, compare, include_border, options)
     return row, None
 
 
+def _row_columns(rows):
+    """The rows (dicts) of the indexes table as columns for :func:`write_columns`: the keys
+    in the order first seen, a value missing from a row NaN (as pandas would fill it)."""
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    cols = []
+    for name in names:
+        values = [r.get(name, np.nan) for r in rows]
+        if any(isinstance(v, str) for v in values):
+            values = ["" if not isinstance(v, str) else v for v in values]
+        cols.append((name, np.array(values)))
+    return cols
+
+
 def process_images(items, out, *, truth=None, steps=False, compare=False,
                    include_border=False, progress=True, echo=None, jobs=1, dask=None,
-                   **options):
+                   as_frame=True, **options):
     """Recognise many images and write their files plus ``OUT/indexes.csv``.
 
     A bad image (not an image, truncated, uniform, too small, too large) is reported as
@@ -455,12 +469,16 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
         Processes on this machine.
     dask : str or distributed.Client, optional
         Send the images to this ``dask.distributed`` scheduler instead.
+    as_frame : bool
+        Return the indexes table as a pandas DataFrame (the default), or as a list of one
+        dict per image (what the command line asks for: it then never imports pandas,
+        about a tenth of its time on one large image).
     **options
         Passed to :func:`mesoloop.image.recognize`.
 
     Returns
     -------
-    rows : pandas.DataFrame
+    rows : pandas.DataFrame or list of dict
         The indexes table (one row per image processed, in the order of the inputs).
     failures : list of str
         One line per failed input.
@@ -498,14 +516,17 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
         bar.close()
         # also on an interruption: the table of the images done so far
         rows = [done[k] for k in sorted(done)]
-        table = pd.DataFrame(rows)
         if rows:
-            write_csv(out / INDEXES, table, durable=True)
+            write_columns(out / INDEXES, _row_columns(rows), durable=True)
             write_json(out / INDEXES_META, {"images": len(rows), "failed": failures,
                                               "complete": len(rows) + len(failures)
                                               == len(paths) + len(missing),
                                               "provenance": provenance(**_jsonable(options))})
-    return table, failures
+    if as_frame:
+        import pandas as pd
+
+        return pd.DataFrame(rows), failures
+    return rows, failures
 
 
 def _jsonable(d):

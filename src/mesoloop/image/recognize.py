@@ -3,7 +3,6 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from ..errors import InputError
 from . import _kernels
@@ -31,6 +30,9 @@ class ImageLoops:
 
     Attributes
     ----------
+    columns : dict of str to ndarray
+        The loop table as numpy columns, in order (what :attr:`table` holds; the command
+        line writes its files from them without importing pandas).
     table : pandas.DataFrame
         One row per domain that is not the outer region, columns ``loop_id`` (1..n),
         ``label`` (value in ``labels``), ``sides``, ``junction_sides``, ``bends``,
@@ -66,7 +68,7 @@ class ImageLoops:
         (:attr:`mesoloop.image.ContactImage.rendering`), or None.
     """
 
-    table: pd.DataFrame
+    columns: dict
     labels: np.ndarray
     line: np.ndarray
     corners: np.ndarray
@@ -81,6 +83,21 @@ class ImageLoops:
     params: dict = field(default_factory=dict)
     source: str = "<array>"
     rendering: dict | None = None
+    _table: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def table(self):
+        """The loop table as a :class:`pandas.DataFrame` (made from :attr:`columns` once)."""
+        if self._table is None:
+            import pandas as pd
+
+            self._table = pd.DataFrame(self.columns)
+        return self._table
+
+    @property
+    def n_loops(self):
+        """Rows of the loop table (border loops included)."""
+        return len(self.columns["loop_id"])
 
     @property
     def shape(self):
@@ -250,23 +267,24 @@ def recognize(image, *, lines="auto", min_area=DEFAULT_MIN_AREA, probe=DEFAULT_P
     jsides = junction[1:]
     sides = jsides + n_bends
     keep = ~outer
-    table = pd.DataFrame({
+    n_keep = int(keep.sum())
+    columns = {
+        "loop_id": np.arange(1, n_keep + 1),
         "label": lab[keep],
         "sides": sides[keep],
         "junction_sides": jsides[keep],
         "bends": n_bends[keep],
-        "sides_definition": SIDES_PARTICLES if bends else SIDES_JUNCTION,
+        "sides_definition": np.full(n_keep, SIDES_PARTICLES if bends else SIDES_JUNCTION),
         "type": _type_of(sides[keep]),
         "junction_type": _type_of(jsides[keep]),
         "area_px": area[1:][keep],
         "open_area_px": open_area[1:][keep],
-        "area": (area[1:][keep] / px_per_m**2) if px_per_m else np.nan,
+        "area": (area[1:][keep] / px_per_m**2) if px_per_m else np.full(n_keep, np.nan),
         "x": (best_p[1:][keep] % w).astype(np.int64),
         "y": (best_p[1:][keep] // w).astype(np.int64),
         "border": border[keep],
-    })
-    table.insert(0, "loop_id", np.arange(1, len(table) + 1))
-    return ImageLoops(table=table, labels=labels, line=line, corners=corners,
+    }
+    return ImageLoops(columns=columns, labels=labels, line=line, corners=corners,
                       corner_pixels=pix, corner_ids=ids, corner_pairs=pairs,
                       outer=lab[outer], threshold=float(t), inverted=ci.inverted,
                       px_per_m=px_per_m, bends=bend_xy, params=params, source=ci.source,

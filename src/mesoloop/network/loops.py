@@ -3,7 +3,6 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from ..errors import InputError
 from ..indexes import loop_types
@@ -113,6 +112,8 @@ class Loops:
         x, y, pinched, holes`` and, with ``particle_lists``, ``particles`` (the ids around
         the loop, space separated, counter-clockwise).
         """
+        import pandas as pd  # here: the readers and the image command do without it
+
         frame = pd.DataFrame({name: values for name, values in self.columns()[:-1]})
         if particle_lists:
             frame["particles"] = _join_ids(self.ids[self.members], self.offsets)
