@@ -34,6 +34,7 @@ missing.
 """
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -295,6 +296,7 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
     if scalars:
         params["scalars"] = list(scalars)
     with rundir.RunLock(run, "analyse"):
+        t_start = time.perf_counter()
         rundir.clean_parts(run)
         paths = list_snapshots(run)
         work = _Work(run, paths, params, {}, {})
@@ -302,6 +304,7 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
             rows = _cached_rows(run, p, params)
             if rows is not None:
                 work.results[p.name] = rows
+        n_cached = len(work.results)
         _run_tasks(work, jobs, dask, progress)
         if work.failures:
             names = list(work.failures)
@@ -317,6 +320,10 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
         write_json(run / rundir.INDEXES_META, {
             "table": rundir.INDEXES, "methods": list(dict.fromkeys(table["method"])),
             "n_snapshots": len(paths),
+            # this call's: the snapshots whose rows were kept from an earlier call cost
+            # nothing here
+            "wall_time_s": round(time.perf_counter() - t_start, 3),
+            "n_analysed": len(paths) - n_cached, "jobs": 0 if dask is not None else jobs,
             **provenance(run=str(run), images=images, px_per_diameter=px_per_diameter,
                          line_width=line_width, **(provenance_extra or {}))})
     return table

@@ -11,6 +11,7 @@ its one reader (:func:`read_snapshot_arrays`). Nothing here imports a stage::
       snapshots/NNNNN.npz   snapshot_path(k)  SNAPSHOT_FIELDS
       snapshots/index.csv   SNAPSHOT_INDEX    SNAPSHOT_INDEX_COLUMNS
       checkpoint/state.npz  CHECKPOINT        engine and protocol state for --resume
+      simulation.json       SIMULATION_META   steps and wall-clock time of each DEM stage
       images/NNNNN.png      image_path(k)     rendered contact-network images
       loops/NNNNN_graph.csv, loops/NNNNN_image.csv   loop tables per snapshot and source
       indexes.csv           INDEXES           one row per snapshot and METHODS entry
@@ -32,9 +33,9 @@ from .errors import InputError
 
 __all__ = [
     "CONFIG", "HISTORY", "SNAPSHOTS_DIR", "SNAPSHOT_INDEX", "CHECKPOINT_DIR", "CHECKPOINT",
-    "IMAGES_DIR", "LOOPS_DIR", "INDEXES", "INDEXES_META", "STATS_DIR", "PCA_FILE",
+    "SIMULATION_META", "IMAGES_DIR", "LOOPS_DIR", "INDEXES", "INDEXES_META", "STATS_DIR", "PCA_FILE",
     "REGRESSION_FILE", "PCA", "REGRESSION", "GRAPH", "GRAPH_JUNCTIONS", "IMAGE", "IMAGE_BENDS",
-    "REPORT", "FIGURES_DIR", "LOCK",
+    "REPORT", "FIGURES_DIR", "LOCK", "DEM_PHASES",
     "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
     "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS",
@@ -50,6 +51,11 @@ SNAPSHOTS_DIR = "snapshots"
 SNAPSHOT_INDEX = f"{SNAPSHOTS_DIR}/index.csv"
 CHECKPOINT_DIR = "checkpoint"
 CHECKPOINT = f"{CHECKPOINT_DIR}/state.npz"
+#: Written by ``simulate`` each time it stops: status, engine, and the steps and wall-clock
+#: seconds of the growth, the isotropic stage and the loading (resumed sessions summed).
+SIMULATION_META = "simulation.json"
+#: The DEM stages that ``SIMULATION_META`` times, in order.
+DEM_PHASES = ("growth", "isotropic", "biaxial")
 IMAGES_DIR = "images"
 LOOPS_DIR = "loops"
 INDEXES = "indexes.csv"

@@ -129,6 +129,20 @@ def test_resume_repeats_the_uninterrupted_history(reference_run, tiny_config, tm
     res = run_biaxial(run_dir=run, resume=True)
     assert res.status == "finished" and res.steps == total
     assert (run / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
+    # the stages' steps are counted across the four sessions as in one
+    import json
+
+    from mesoloop import rundir
+
+    meta = json.loads((run / rundir.SIMULATION_META).read_text())
+    one = json.loads((ref / rundir.SIMULATION_META).read_text())
+    assert meta["status"] == "finished" and meta["steps"] == one["steps"]
+    steps = meta["steps"]
+    assert steps["growth"] == tiny_config.protocol.growth_steps
+    assert steps["growth"] + steps["isotropic"] + steps["biaxial"] == steps["total"] == total
+    iso_row = pd.read_csv(ref / "history.csv").query("stage == 'isotropic'")["step"].iloc[-1]
+    assert steps["growth"] + steps["isotropic"] == iso_row
+    assert all(meta["wall_time_s"][k] >= 0 for k in rundir.DEM_PHASES)
     for a, b in zip(sorted((ref / "snapshots").glob("*.npz")),
                     sorted((run / "snapshots").glob("*.npz")), strict=True):
         with np.load(a) as za, np.load(b) as zb:

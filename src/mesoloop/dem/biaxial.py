@@ -212,6 +212,9 @@ class _Driver:
         self.final_radius = None
         self.scale = 1.0
         self.checkpoint_step = 0
+        # steps and wall-clock seconds of each of rundir.DEM_PHASES, all sessions together
+        self.phase_steps = np.zeros(3, np.int64)
+        self.phase_wall = np.zeros(3)
 
     def grow(self):
         """Set the radii of the growth at the current step (a no-op once it is over)."""
@@ -242,6 +245,7 @@ class _Driver:
             d_snapshots=np.array(self.snapshots, dtype=np.float64).reshape(-1, 6),
             d_final_radius=self.final_radius, d_scale=np.array(self.scale),
             d_engine=np.array(self.engine_name),
+            d_phase_steps=self.phase_steps.copy(), d_phase_wall=self.phase_wall.copy(),
             d_config=np.frombuffer(to_toml(self.config).encode(), np.uint8))
         if self.writes:
             _io.write_npz(self.run_dir / rundir.CHECKPOINT, st, durable=True)
@@ -279,6 +283,31 @@ class _Driver:
         self.snapshots = [list(r) for r in st["d_snapshots"].tolist()]
         self.final_radius = st["d_final_radius"]
         self.scale = float(st["d_scale"])
+        # absent from the checkpoints of earlier versions: their earlier sessions go untimed
+        if "d_phase_steps" in st:
+            self.phase_steps = np.array(st["d_phase_steps"], np.int64)
+            self.phase_wall = np.array(st["d_phase_wall"], np.float64)
+
+    def phase(self):
+        """The index in ``rundir.DEM_PHASES`` of what the next steps do."""
+        p = self.config.protocol
+        if self.stage >= 1:
+            return 2
+        growing = self.scale != 1.0 and self.system.step_count < p.growth_steps
+        return 0 if growing else 1
+
+    def write_meta(self, status):
+        """``simulation.json``: the status and the steps and seconds of each stage."""
+        if not self.writes:
+            return
+        phases = rundir.DEM_PHASES
+        _io.write_json(self.run_dir / rundir.SIMULATION_META, {
+            "status": status, "engine": self.engine_name,
+            "steps": {**dict(zip(phases, self.phase_steps.tolist())),
+                      "total": int(self.system.step_count)},
+            "wall_time_s": {**dict(zip(phases, self.phase_wall.round(3).tolist())),
+                            "total": round(float(self.phase_wall.sum()), 3)},
+            "provenance": _io.provenance(engine=self.engine_name)}, durable=True)
 
     # ----------------------------------------------------------- records
     def strains(self):
@@ -563,7 +592,9 @@ def _run(driver, config, max_steps, progress, t_start):
     status = "finished"
     try:
         status = _loop(driver, config, max_steps, flag, bar)
+        driver.write_meta(status)
     except BlowUpError as exc:
+        driver.write_meta("blew up")
         raise BlowUpError(
             f"{exc}; the run is stopped and its last checkpoint (step {driver.checkpoint_step}) "
             f"is kept in {driver.run_dir / rundir.CHECKPOINT_DIR}", exc.step) from None
@@ -597,35 +628,45 @@ def _loop(driver, config, max_steps, flag, bar):
             driver.checkpoint()
             last_ckpt = time.perf_counter()
         budget = _CHUNK if max_steps is None else min(_CHUNK, max_steps - sysm.step_count)
-        if driver.stage == 0 and driver.scale != 1.0 and sysm.step_count < p.growth_steps:
-            n = min(budget, _GROW_EVERY - sysm.step_count % _GROW_EVERY,
-                    p.growth_steps - sysm.step_count)
-            sysm.run(n, friction=c.prep_friction)
-            driver.grow()
-        elif driver.stage == 0:
-            to_check = p.check_interval - sysm.step_count % p.check_interval
-            n = min(budget, to_check)
-            sysm.run(n, friction=c.prep_friction)
-            if sysm.step_count % p.check_interval == 0:
-                me = sysm.measure(c.prep_friction)
-                bar.ratio = me.unbalanced_ratio
-                dev = np.abs(me.wall_stress - p.confining_stress) / p.confining_stress
-                if me.unbalanced_ratio < p.equilibrium_ratio and dev.max() < p.stress_tolerance:
-                    driver.start_biaxial()
-                    driver.checkpoint()
-                    last_ckpt = time.perf_counter()
-                elif sysm.step_count >= p.max_isotropic_steps:
-                    raise BlowUpError(
-                        f"the isotropic stage did not reach equilibrium in {sysm.step_count} "
-                        f"steps (unbalanced ratio {me.unbalanced_ratio:.3g}, wall stresses "
-                        f"{me.wall_stress.round(1).tolist()} Pa)", sysm.step_count)
-        else:
-            e = driver.events[driver.next_event]
-            sysm.run(budget, friction=c.friction, stop_height=driver.h0 * (1.0 - e))
-            if driver.handle_events():
-                driver.checkpoint()
+        phase, k0, t0 = driver.phase(), sysm.step_count, time.perf_counter()
+        stage = driver.stage
+        _chunk(driver, sysm, p, c, budget, bar)
+        driver.phase_steps[phase] += sysm.step_count - k0
+        driver.phase_wall[phase] += time.perf_counter() - t0
+        if driver.stage != stage:
+            # the isotropic stage reached equilibrium, or the test is over
+            driver.checkpoint()
+            last_ckpt = time.perf_counter()
         bar.update()
     return "finished"
+
+
+def _chunk(driver, sysm, p, c, budget, bar):
+    """Up to ``budget`` steps of the current stage, with its checks and records."""
+    if driver.stage == 0 and driver.scale != 1.0 and sysm.step_count < p.growth_steps:
+        n = min(budget, _GROW_EVERY - sysm.step_count % _GROW_EVERY,
+                p.growth_steps - sysm.step_count)
+        sysm.run(n, friction=c.prep_friction)
+        driver.grow()
+    elif driver.stage == 0:
+        to_check = p.check_interval - sysm.step_count % p.check_interval
+        n = min(budget, to_check)
+        sysm.run(n, friction=c.prep_friction)
+        if sysm.step_count % p.check_interval == 0:
+            me = sysm.measure(c.prep_friction)
+            bar.ratio = me.unbalanced_ratio
+            dev = np.abs(me.wall_stress - p.confining_stress) / p.confining_stress
+            if me.unbalanced_ratio < p.equilibrium_ratio and dev.max() < p.stress_tolerance:
+                driver.start_biaxial()
+            elif sysm.step_count >= p.max_isotropic_steps:
+                raise BlowUpError(
+                    f"the isotropic stage did not reach equilibrium in {sysm.step_count} "
+                    f"steps (unbalanced ratio {me.unbalanced_ratio:.3g}, wall stresses "
+                    f"{me.wall_stress.round(1).tolist()} Pa)", sysm.step_count)
+    else:
+        e = driver.events[driver.next_event]
+        sysm.run(budget, friction=c.friction, stop_height=driver.h0 * (1.0 - e))
+        driver.handle_events()
 
 
 class _Progress:

@@ -5,6 +5,7 @@ Each function takes what the other stages wrote (``config.toml``, ``history.csv`
 and returns plain values and sentences; nothing of a stage is redone here.
 """
 
+import json
 import math
 import re
 import tomllib
@@ -118,13 +119,23 @@ def _mtime(path):
         return None
 
 
-def stage_times(run, history):
-    """How long each stage took, as far as the files tell.
+def _json(path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
 
-    The run records no wall-clock times of its stages; the files' modification times bound
-    them (the simulation from the parameter file, written as it starts, to the last write
-    of the history; the analysis to the index table; the statistics to their summaries). A
-    resumed or copied run breaks these bounds, which the sentences say.
+
+def stage_times(run, history):
+    """How long each stage took.
+
+    ``simulate`` records the steps and wall-clock seconds of the growth, the isotropic
+    stage and the loading (``simulation.json``, resumed sessions summed) and ``analyse``
+    its own time (``indexes.json``); where a record is missing (a run of an earlier
+    version, a series of the user's frames), the files' modification times bound the stage
+    (the simulation from the parameter file, written as it starts, to the last write of the
+    history; the analysis to the index table; the statistics to their summaries), which the
+    sentences say.
 
     Returns
     -------
@@ -137,15 +148,34 @@ def stage_times(run, history):
     t_index = _mtime(run / rundir.INDEXES)
     t_stats = max((t for t in (_mtime(run / rundir.PCA), _mtime(run / rundir.REGRESSION))
                    if t is not None), default=None)
-    sim = "not known"
-    if t_conf is not None and t_hist is not None and t_hist >= t_conf:
-        sim = f"about {_duration(t_hist - t_conf)} (file times)"
-    if history is not None and len(history) and {"step", "time"} <= set(history.columns):
-        last = history.iloc[-1]
-        sim += f"; {int(last['step']):,} steps, {float(last['time']):.4g} s simulated"
+    meta = _json(run / rundir.SIMULATION_META)
+    try:
+        steps, wall = meta["steps"], meta["wall_time_s"]
+        parts = [f"{name} {_duration(wall[name])} ({int(steps[name]):,} steps)"
+                 for name in rundir.DEM_PHASES if steps.get(name)]
+        sim = f"{_duration(wall['total'])}: " + ", ".join(parts)
+        if meta.get("status") != "finished":
+            sim += f" (status: {meta.get('status')})"
+    except (TypeError, KeyError, ValueError, AttributeError):
+        sim = "not known"
+        if t_conf is not None and t_hist is not None and t_hist >= t_conf:
+            sim = f"about {_duration(t_hist - t_conf)} (file times)"
+        if history is not None and len(history) and {"step", "time"} <= set(history.columns):
+            last = history.iloc[-1]
+            sim += f"; {int(last['step']):,} steps"
+    if history is not None and len(history) and "time" in history.columns:
+        sim += f"; {float(history['time'].iloc[-1]):.4g} s simulated"
     out.append(("DEM simulation", sim))
     ana = "not known"
-    if t_index is not None and t_hist is not None and t_index >= t_hist:
+    imeta = _json(run / rundir.INDEXES_META)
+    if isinstance(imeta, dict) and isinstance(imeta.get("wall_time_s"), (int, float)):
+        n, done = imeta.get("n_snapshots"), imeta.get("n_analysed")
+        ana = f"{_duration(imeta['wall_time_s'])}"
+        if isinstance(n, int) and isinstance(done, int):
+            ana += f" ({done} of {n} snapshots analysed in that call"
+            jobs = imeta.get("jobs")
+            ana += f", {jobs} processes)" if isinstance(jobs, int) and jobs > 0 else ")"
+    elif t_index is not None and t_hist is not None and t_index >= t_hist:
         ana = f"at most {_duration(t_index - t_hist)} (file times)"
     out.append(("loops and indexes", ana))
     st = "not known"
