@@ -21,6 +21,14 @@ so and exits with status 2. What it does:
    ``n_particles``, ``steps``, and the load average before and after.
 
 Nothing is asserted; the machine may be shared, so the load average is printed.
+
+``--validate [--velocity V] [--packing NPZ] [--plot PNG]`` instead runs both engines from one
+isotropic packing of ``--particles`` disks through the biaxial loading to ``--strain``
+(top wall at ``V`` m/s, default the paper's 0.05), the built-in engine a second time from
+the packing perturbed by 1e-9 d_min (the noise floor) and LAMMPS also on 2 ranks (unless
+``--no-2rank``), and prints the RMS differences of q/sigma3 (walls and Love stress) and of
+the volumetric strain in % of their peaks, as JSON on its last line; ``--plot`` draws the
+curves (the figures of docs/dem.md).
 """
 
 import argparse
