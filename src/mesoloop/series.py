@@ -123,8 +123,8 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         ``OUT`` that holds other files: nothing is written. A frame whose analysis fails
         is named and ``indexes.csv`` is not written.
     """
-    from .network.formats import iter_frames, list_frames
     from ._parallel import default_jobs
+    from .network.formats import iter_frames, list_frames
 
     out = Path(out)
     jobs = default_jobs() if jobs is None else int(jobs)

@@ -238,7 +238,8 @@ def test_the_image_command_imports_neither_pandas_nor_heavy_scipy(tmp_path):
         f"            {str(tmp_path / 'out')!r}, '--no-progress', '--jobs', '1']\n"
         "runpy.run_module('mesoloop', run_name='__main__')\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "LOADED []"
     # and what it wrote reads back as the tables pandas would have written
