@@ -313,9 +313,12 @@ def test_image_interrupted_writes_the_table_of_the_images_done(tmp_path):
     from mesoloop.testing import synthetic_network
 
     folder = tmp_path / "imgs"
-    for k in range(40):
+    # enough work after the second image (several seconds) that the signal, sent when its
+    # summary appears, finds the command still busy on a loaded machine
+    n = 60
+    for k in range(n):
         render_network(synthetic_network(12, 12, merge=0.3, seed=k),
-                       px_per_diameter=40).save(folder / f"n{k:02d}.png")
+                       px_per_diameter=80).save(folder / f"n{k:02d}.png")
     out = tmp_path / "out"
     proc = _start("image", f"{folder}/*.png", "-o", out, "--no-progress", "-j", "1")
     _wait_for(out / "n01" / "summary.json", proc)
@@ -323,7 +326,7 @@ def test_image_interrupted_writes_the_table_of_the_images_done(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     table = pd.read_csv(out / rundir.INDEXES)
-    assert 2 <= len(table) < 40
+    assert 2 <= len(table) < n
     assert list(table["stem"]) == [f"n{k:02d}" for k in range(len(table))]
 
 
