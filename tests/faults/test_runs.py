@@ -313,14 +313,20 @@ def test_image_interrupted_writes_the_table_of_the_images_done(tmp_path):
     from mesoloop.testing import synthetic_network
 
     folder = tmp_path / "imgs"
-    # enough work after the second image (several seconds) that the signal, sent when its
-    # summary appears, finds the command still busy on a loaded machine
-    n = 60
+    n = 40
     for k in range(n):
         render_network(synthetic_network(12, 12, merge=0.3, seed=k),
-                       px_per_diameter=80).save(folder / f"n{k:02d}.png")
+                       px_per_diameter=40).save(folder / f"n{k:02d}.png")
     out = tmp_path / "out"
-    proc = _start("image", f"{folder}/*.png", "-o", out, "--no-progress", "-j", "1")
+    # Python keeps SIGINT ignored when its parent ignored it (a suite started as a
+    # background job from a non-interactive shell): give the command Python's own handler,
+    # as an interactive shell would, so that the test does not depend on how it was started
+    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
+            " sys.argv = ['mesoloop', *sys.argv[1:]]; runpy.run_module('mesoloop', "
+            "run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", code, "image", f"{folder}/*.png", "-o",
+                             str(out), "--no-progress", "-j", "1"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
     _wait_for(out / "n01" / "summary.json", proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
