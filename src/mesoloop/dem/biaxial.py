@@ -630,7 +630,7 @@ def _loop(driver, config, max_steps, flag, bar):
         budget = _CHUNK if max_steps is None else min(_CHUNK, max_steps - sysm.step_count)
         phase, k0, t0 = driver.phase(), sysm.step_count, time.perf_counter()
         stage = driver.stage
-        _chunk(driver, sysm, p, c, budget, bar)
+        _chunk(driver, phase, p, c, budget, bar)
         driver.phase_steps[phase] += sysm.step_count - k0
         driver.phase_wall[phase] += time.perf_counter() - t0
         if driver.stage != stage:
@@ -641,14 +641,15 @@ def _loop(driver, config, max_steps, flag, bar):
     return "finished"
 
 
-def _chunk(driver, sysm, p, c, budget, bar):
-    """Up to ``budget`` steps of the current stage, with its checks and records."""
-    if driver.stage == 0 and driver.scale != 1.0 and sysm.step_count < p.growth_steps:
+def _chunk(driver, phase, p, c, budget, bar):
+    """Up to ``budget`` steps of ``phase`` (``driver.phase()``), with its checks and records."""
+    sysm = driver.system
+    if phase == 0:
         n = min(budget, _GROW_EVERY - sysm.step_count % _GROW_EVERY,
                 p.growth_steps - sysm.step_count)
         sysm.run(n, friction=c.prep_friction)
         driver.grow()
-    elif driver.stage == 0:
+    elif phase == 1:
         to_check = p.check_interval - sysm.step_count % p.check_interval
         n = min(budget, to_check)
         sysm.run(n, friction=c.prep_friction)
