@@ -85,22 +85,15 @@ def versions(run):
     installed : dict of str to str
         Package -> version installed where the report is drawn (mesoloop first).
     """
-    import json
-
     from .. import __version__
 
     made_by = {}
     for name in (rundir.INDEXES_META, rundir.PCA, rundir.REGRESSION):
-        path = Path(run) / name
-        try:
-            v = json.loads(path.read_text()).get("mesoloop_version")
-        except (OSError, ValueError, AttributeError):
-            v = None
-        if not v:
-            try:
-                v = json.loads(path.read_text())["provenance"]["mesoloop_version"]
-            except (OSError, ValueError, KeyError, TypeError):
-                v = None
+        doc = _json(Path(run) / name)
+        doc = doc if isinstance(doc, dict) else {}
+        prov = doc.get("provenance")
+        v = doc.get("mesoloop_version") or (prov.get("mesoloop_version")
+                                            if isinstance(prov, dict) else None)
         if v:
             made_by[name] = v
     installed = {"mesoloop": __version__}
