@@ -263,6 +263,17 @@ _PARALLEL_MIN = 50_000
 
 
 @njit(cache=True, inline="always")
+def _candidate_state(s1, s2, xy, box, ends, edge, orig):
+    """:func:`_test_pair` of two segments whose boxes overlap, 0 for the pairs never tested
+    (two pieces of one edge, or two copies that are both periodic images)."""
+    if not _overlap(box, s1, s2):
+        return 0
+    if edge[s1] == edge[s2] or not (orig[s1] or orig[s2]):
+        return 0
+    return _test_pair(s1, s2, xy, ends)
+
+
+@njit(cache=True, inline="always")
 def _push(out, found, s1, s2, state):
     """Row ``found`` of the hit table ``out`` (K, 3) set to (s1, s2, state), doubling the
     table when full; returns the table (grown or not)."""
@@ -292,11 +303,7 @@ def _long_vs_short(long_idx, order, start, x0, y0, h, nx, ny, xy, box, ends, edg
                 b = ix * ny + iy
                 for q in range(start[b], start[b + 1]):
                     s2 = order[q]
-                    if not _overlap(box, s1, s2):
-                        continue
-                    if edge[s1] == edge[s2] or not (orig[s1] or orig[s2]):
-                        continue
-                    state = _test_pair(s1, s2, xy, ends)
+                    state = _candidate_state(s1, s2, xy, box, ends, edge, orig)
                     if state:
                         out = _push(out, found, s1, s2, state)
                         found += 1
@@ -311,11 +318,7 @@ def _all_pairs(idx, xy, box, ends, edge, orig):
     for a in range(len(idx)):
         for b in range(a + 1, len(idx)):
             s1, s2 = idx[a], idx[b]
-            if not _overlap(box, s1, s2):
-                continue
-            if edge[s1] == edge[s2] or not (orig[s1] or orig[s2]):
-                continue
-            state = _test_pair(s1, s2, xy, ends)
+            state = _candidate_state(s1, s2, xy, box, ends, edge, orig)
             if state:
                 out = _push(out, found, s1, s2, state)
                 found += 1
