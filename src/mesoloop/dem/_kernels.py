@@ -309,125 +309,23 @@ def _particle_pass(disks, pairs, walls, prm):
     -----
     Leapfrog as in PFC: v(t + dt/2) = v(t - dt/2) + (F + F_d)/m dt, x(t + dt) = x(t) +
     v(t + dt/2) dt, with the local damping F_d = -alpha |F| sign(v(t - dt/2)) on x, y and the
-    rotation. Particle p gathers its own pairs ``force[:, start[p]:start[p + 1]]`` (the
-    force on it, torque row 2), then the pairs where it is j,
-    ``rv_k[rv_start[p]:rv_start[p + 1]]`` in ascending k (minus the force, torque row 3): a
-    fixed order. Only the disks listed in ``walls.cand`` (those of block b at
-    ``cand_start[b]:cand_start[b + 1]``) can touch a wall before the next rebuild.
-    ``block_out[b]`` receives, for block b: the normal force each wall takes from the block's
-    disks (cols 0-3), the sum of their wall-contact stiffness (4-7), the largest squared
-    displacement since ``ref_pos`` (8) and 1.0 if a disk has a non-finite position or its
-    centre crossed a wall (9).
+    rotation. The forces are gathered by :func:`_gather_block`. ``block_out[b]`` receives,
+    for block b: the normal force each wall takes from the block's disks (cols 0-3), the sum
+    of their wall-contact stiffness (4-7), the largest squared displacement since ``ref_pos``
+    (8) and 1.0 if a disk has a non-finite position or its centre crossed a wall (9).
     """
-    pos = disks.pos
-    vel = disks.vel
-    omega = disks.omega
-    radius = disks.radius
-    mass = disks.mass
-    inv_mass = disks.inv_mass
-    inv_inertia = disks.inv_inertia
-    ref_pos = disks.ref_pos
-    frc = disks.frc
     block_out = disks.block_out
-    nb_start = pairs.start
-    rv_start = pairs.rv_start
-    rv_k = pairs.rv_k
-    pf = pairs.force
-    coord = walls.coord
-    wshear = walls.shear
-    wall_cand_start = walls.cand_start
-    wall_cand = walls.cand
-    kn_wall = prm.kn_wall
-    inv_kappa = prm.inv_kappa
-    mu_wall = prm.mu_wall
-    alpha = prm.alpha
-    gravity = prm.gravity
-    dt = prm.dt
-    n = pos.shape[0]
+    n = disks.pos.shape[0]
     nblocks = block_out.shape[0]
-    xl = coord[0]
-    xr = coord[1]
-    yb = coord[2]
-    yt = coord[3]
     for b in prange(nblocks):
         lo = b * BLOCK
         hi = min(n, lo + BLOCK)
-        for i in range(lo, hi):
-            fx = 0.0
-            fy = 0.0
-            tq = 0.0
-            for k in range(nb_start[i], nb_start[i + 1]):
-                fx += pf[0, k]
-                fy += pf[1, k]
-                tq += pf[2, k]
-            for q in range(rv_start[i], rv_start[i + 1]):
-                k = rv_k[q]
-                fx -= pf[0, k]
-                fy -= pf[1, k]
-                tq += pf[3, k]
-            frc[0, i] = fx
-            frc[1, i] = fy
-            frc[2, i] = tq
-        wf0 = 0.0
-        wf1 = 0.0
-        wf2 = 0.0
-        wf3 = 0.0
-        wk0 = 0.0
-        wk1 = 0.0
-        wk2 = 0.0
-        wk3 = 0.0
-        for c in range(wall_cand_start[b], wall_cand_start[b + 1]):
-            i = wall_cand[c]
-            x = pos[i, 0]
-            y = pos[i, 1]
-            r = radius[i]
-            for w in range(4):
-                gap, fn, a = wall_normal(x, y, r, coord, w, kn_wall)
-                if gap >= 0.0:
-                    wshear[i, w] = 0.0
-                    continue
-                nwx = WALL_NX[w]
-                nwy = WALL_NY[w]
-                frc[0, i] -= fn * nwx
-                frc[1, i] -= fn * nwy
-                if mu_wall > 0.0:
-                    tx = -nwy
-                    ty = nwx
-                    # the wall moves along its normal only: no tangential wall velocity
-                    vs = -(vel[i, 0] * tx + vel[i, 1] * ty) - omega[i] * a
-                    fs = shear_update(wshear[i, w], kn_wall, inv_kappa, vs, dt, 1.0, mu_wall,
-                                      fn)
-                    wshear[i, w] = fs
-                    frc[0, i] += fs * tx
-                    frc[1, i] += fs * ty
-                    frc[2, i] += a * fs
-                if w == 0:
-                    wf0 += fn
-                    wk0 += kn_wall
-                elif w == 1:
-                    wf1 += fn
-                    wk1 += kn_wall
-                elif w == 2:
-                    wf2 += fn
-                    wk2 += kn_wall
-                else:
-                    wf3 += fn
-                    wk3 += kn_wall
+        wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3 = _gather_block(b, lo, hi, disks, pairs, walls,
+                                                               prm)
         # advancing and checking in two loops runs faster than in one
-        _advance(lo, hi, pos, vel, omega, mass, inv_mass, inv_inertia, frc, alpha, gravity, dt)
-        maxd2 = 0.0
-        bad = 0.0
-        for i in range(lo, hi):
-            x = pos[i, 0]
-            y = pos[i, 1]
-            ddx = x - ref_pos[i, 0]
-            ddy = y - ref_pos[i, 1]
-            d2 = ddx * ddx + ddy * ddy
-            if d2 > maxd2:
-                maxd2 = d2
-            # written so that a NaN fails the test too
-            if not (xl <= x <= xr and yb <= y <= yt and abs(omega[i]) < 1e300):
-                bad = 1.0
+        _advance(lo, hi, disks.pos, disks.vel, disks.omega, disks.mass, disks.inv_mass,
+                 disks.inv_inertia, disks.frc, prm.alpha, prm.gravity, prm.dt)
+        maxd2, bad = _check_block(lo, hi, disks, walls.coord)
         block_out[b, 0] = wf0
         block_out[b, 1] = wf1
         block_out[b, 2] = wf2
@@ -438,6 +336,128 @@ def _particle_pass(disks, pairs, walls, prm):
         block_out[b, 7] = wk3
         block_out[b, 8] = maxd2
         block_out[b, 9] = bad
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _gather_block(b, lo, hi, disks, pairs, walls, prm):
+    """Force and torque on disks ``lo:hi`` (block b) into ``disks.frc``, walls included.
+
+    Particle p gathers its own pairs ``force[:, start[p]:start[p + 1]]`` (the force on it,
+    torque row 2), then the pairs where it is j, ``rv_k[rv_start[p]:rv_start[p + 1]]`` in
+    ascending k (minus the force, torque row 3): a fixed order. Only the disks listed in
+    ``walls.cand`` (those of block b at ``cand_start[b]:cand_start[b + 1]``) can touch a
+    wall before the next rebuild; their wall contacts update ``walls.shear``. Gravity is
+    not in ``frc``.
+
+    Returns
+    -------
+    wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3 : float
+        The normal force each wall takes from the block's disks (N) and the sum of their
+        wall-contact stiffnesses (N/m).
+    """
+    pos = disks.pos
+    vel = disks.vel
+    omega = disks.omega
+    radius = disks.radius
+    frc = disks.frc
+    nb_start = pairs.start
+    rv_start = pairs.rv_start
+    rv_k = pairs.rv_k
+    pf = pairs.force
+    coord = walls.coord
+    wshear = walls.shear
+    kn_wall = prm.kn_wall
+    mu_wall = prm.mu_wall
+    for i in range(lo, hi):
+        fx = 0.0
+        fy = 0.0
+        tq = 0.0
+        for k in range(nb_start[i], nb_start[i + 1]):
+            fx += pf[0, k]
+            fy += pf[1, k]
+            tq += pf[2, k]
+        for q in range(rv_start[i], rv_start[i + 1]):
+            k = rv_k[q]
+            fx -= pf[0, k]
+            fy -= pf[1, k]
+            tq += pf[3, k]
+        frc[0, i] = fx
+        frc[1, i] = fy
+        frc[2, i] = tq
+    wf0 = 0.0
+    wf1 = 0.0
+    wf2 = 0.0
+    wf3 = 0.0
+    wk0 = 0.0
+    wk1 = 0.0
+    wk2 = 0.0
+    wk3 = 0.0
+    for c in range(walls.cand_start[b], walls.cand_start[b + 1]):
+        i = walls.cand[c]
+        x = pos[i, 0]
+        y = pos[i, 1]
+        r = radius[i]
+        for w in range(4):
+            gap, fn, a = wall_normal(x, y, r, coord, w, kn_wall)
+            if gap >= 0.0:
+                wshear[i, w] = 0.0
+                continue
+            nwx = WALL_NX[w]
+            nwy = WALL_NY[w]
+            frc[0, i] -= fn * nwx
+            frc[1, i] -= fn * nwy
+            if mu_wall > 0.0:
+                tx = -nwy
+                ty = nwx
+                # the wall moves along its normal only: no tangential wall velocity
+                vs = -(vel[i, 0] * tx + vel[i, 1] * ty) - omega[i] * a
+                fs = shear_update(wshear[i, w], kn_wall, prm.inv_kappa, vs, prm.dt, 1.0,
+                                  mu_wall, fn)
+                wshear[i, w] = fs
+                frc[0, i] += fs * tx
+                frc[1, i] += fs * ty
+                frc[2, i] += a * fs
+            if w == 0:
+                wf0 += fn
+                wk0 += kn_wall
+            elif w == 1:
+                wf1 += fn
+                wk1 += kn_wall
+            elif w == 2:
+                wf2 += fn
+                wk2 += kn_wall
+            else:
+                wf3 += fn
+                wk3 += kn_wall
+    return wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _check_block(lo, hi, disks, coord):
+    """The largest squared displacement of disks ``lo:hi`` since ``disks.ref_pos`` (m^2),
+    and 1.0 if one of them has a non-finite state or its centre outside the walls ``coord``
+    (else 0.0)."""
+    pos = disks.pos
+    omega = disks.omega
+    ref_pos = disks.ref_pos
+    xl = coord[0]
+    xr = coord[1]
+    yb = coord[2]
+    yt = coord[3]
+    maxd2 = 0.0
+    bad = 0.0
+    for i in range(lo, hi):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        ddx = x - ref_pos[i, 0]
+        ddy = y - ref_pos[i, 1]
+        d2 = ddx * ddx + ddy * ddy
+        if d2 > maxd2:
+            maxd2 = d2
+        # written so that a NaN fails the test too
+        if not (xl <= x <= xr and yb <= y <= yt and abs(omega[i]) < 1e300):
+            bad = 1.0
+    return maxd2, bad
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -595,6 +615,266 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
                 status |= ST_REBUILD
         if coord[3] - coord[2] <= stop_height:
             status |= ST_HEIGHT
+        if status != 0:
+            return s + 1, status
+    return max_steps, 0
+
+
+# ------------------------------------------------------------------------------- FIRE
+# The FIRE relaxation (Bitzek et al. 2006, "Structural relaxation made simple", PRL 97,
+# 170201), with the back step of FIRE 2.0 (Guenole et al. 2020, Comput. Mater. Sci. 175,
+# 109584) and the servo walls as degrees of freedom. The constants are Bitzek's:
+FIRE_N_MIN = 5  # steps of positive power before the step grows
+FIRE_F_INC = 1.1
+FIRE_F_DEC = 0.5
+# Bitzek's 0.1, not FIRE 2.0's 0.25: on 2,000 disks 0.25 gave packings 0.1 % denser than
+# the damped way's (twice their seed-to-seed sd) and 0.5 four times the steps
+FIRE_ALPHA_START = 0.1
+FIRE_F_ALPHA = 0.99
+FIRE_DT_MIN = 0.02  # the smallest step, in largest steps
+# the FIRE state, one float array: step (s), mixing alpha, steps of positive power, the
+# largest step (s), then the masses of the four walls (kg)
+FIRE_DT, FIRE_ALPHA, FIRE_NPOS, FIRE_DT_MAX, FIRE_WALL_MASS = 0, 1, 2, 3, 4
+FIRE_SIZE = 8
+
+
+def _fire_gather(disks, pairs, walls, prm, fire_out):
+    """The forces (as :func:`_particle_pass` gathers them, gravity added) without moving.
+
+    ``disks.block_out[b, 0:8]`` receives the wall forces and stiffness sums of block b and
+    ``fire_out[b]`` its power sum F.v, sum |F|^2 and sum |v|^2 over the translations.
+    """
+    block_out = disks.block_out
+    frc = disks.frc
+    vel = disks.vel
+    mass = disks.mass
+    gravity = prm.gravity
+    n = disks.pos.shape[0]
+    nblocks = block_out.shape[0]
+    for b in prange(nblocks):
+        lo = b * BLOCK
+        hi = min(n, lo + BLOCK)
+        wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3 = _gather_block(b, lo, hi, disks, pairs, walls,
+                                                               prm)
+        power = 0.0
+        f2 = 0.0
+        v2 = 0.0
+        for i in range(lo, hi):
+            fx = frc[0, i]
+            fy = frc[1, i] - mass[i] * gravity
+            frc[1, i] = fy
+            vx = vel[i, 0]
+            vy = vel[i, 1]
+            power += fx * vx + fy * vy
+            f2 += fx * fx + fy * fy
+            v2 += vx * vx + vy * vy
+        block_out[b, 0] = wf0
+        block_out[b, 1] = wf1
+        block_out[b, 2] = wf2
+        block_out[b, 3] = wf3
+        block_out[b, 4] = wk0
+        block_out[b, 5] = wk1
+        block_out[b, 6] = wk2
+        block_out[b, 7] = wk3
+        fire_out[b, 0] = power
+        fire_out[b, 1] = f2
+        fire_out[b, 2] = v2
+
+
+def _fire_advance(disks, coord, prm, reset, old_dt, alpha, mix):
+    """One FIRE move of the disks with the forces in ``disks.frc`` (gravity included).
+
+    ``reset``: the power was not positive; every translation velocity is zeroed after a
+    back step of half a step (``old_dt``). Otherwise v <- (1 - alpha) v + mix F, with mix =
+    alpha |v| / |F|. Then v <- v + F/m dt, x <- x + v dt (dt = ``prm.dt``, the new step).
+    The rotations are not FIRE's: they keep the local damping of the run. Fills
+    ``block_out[b, 8:10]`` as :func:`_particle_pass` does.
+    """
+    block_out = disks.block_out
+    pos = disks.pos
+    vel = disks.vel
+    omega = disks.omega
+    frc = disks.frc
+    inv_mass = disks.inv_mass
+    inv_inertia = disks.inv_inertia
+    dt = prm.dt
+    alpha_rot = prm.alpha
+    keep = 1.0 - alpha
+    n = pos.shape[0]
+    nblocks = block_out.shape[0]
+    for b in prange(nblocks):
+        lo = b * BLOCK
+        hi = min(n, lo + BLOCK)
+        for i in range(lo, hi):
+            fx = frc[0, i]
+            fy = frc[1, i]
+            vx = vel[i, 0]
+            vy = vel[i, 1]
+            if reset:
+                pos[i, 0] -= 0.5 * old_dt * vx
+                pos[i, 1] -= 0.5 * old_dt * vy
+                vx = 0.0
+                vy = 0.0
+            else:
+                vx = keep * vx + mix * fx
+                vy = keep * vy + mix * fy
+            im = inv_mass[i] * dt
+            vx += fx * im
+            vy += fy * im
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            pos[i, 0] += vx * dt
+            pos[i, 1] += vy * dt
+            tq = frc[2, i]
+            wz = omega[i]
+            tq -= alpha_rot * abs(tq) * ((wz > 0.0) - (wz < 0.0))
+            omega[i] = wz + tq * inv_inertia[i] * dt
+        maxd2, bad = _check_block(lo, hi, disks, coord)
+        block_out[b, 8] = maxd2
+        block_out[b, 9] = bad
+
+
+fire_gather = njit(parallel=True, cache=True, error_model="numpy")(_fire_gather)
+fire_gather_serial = njit(cache=True, error_model="numpy")(_twin(_fire_gather, "_serial"))
+fire_advance = njit(parallel=True, cache=True, error_model="numpy")(_fire_advance)
+fire_advance_serial = njit(cache=True, error_model="numpy")(_twin(_fire_advance, "_serial"))
+
+
+@njit(cache=True, error_model="numpy")
+def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
+    """Up to ``max_steps`` steps of FIRE; stop early when the lists need a rebuild.
+
+    Parameters
+    ----------
+    disks, pairs, walls, prm
+        As :func:`run_steps` (``prm.dt`` is not used: the step is FIRE's).
+    fire : (FIRE_SIZE,) float
+        The FIRE state (module constants ``FIRE_*``), updated in place; its step must be
+        positive and its wall masses positive.
+    fire_out : (nblocks, 3) float
+        Work array.
+    max_steps : int
+    parallel : bool
+
+    Returns
+    -------
+    steps, status : int
+        As :func:`run_steps` (bits 1 and 4).
+
+    Notes
+    -----
+    The degrees of freedom are the disks' translations and the coordinates of the servo
+    walls (``walls.mode == 1``): wall w of mass ``fire[FIRE_WALL_MASS + w]`` is pushed
+    inwards by ``target[w] L t`` minus the normal force of its contacts, so the relaxed
+    state has every servo wall at its stress. Velocity walls move at their velocity. Each
+    step: the forces, the power P = F.v over all the degrees of freedom, FIRE's rule (P > 0
+    for more than ``FIRE_N_MIN`` steps: the step grows by ``FIRE_F_INC`` up to
+    ``fire[FIRE_DT_MAX]`` and alpha shrinks by ``FIRE_F_ALPHA``; P <= 0: half a step back,
+    velocities zeroed, the step times ``FIRE_F_DEC``, alpha back to ``FIRE_ALPHA_START``),
+    the mixing v <- (1 - alpha) v + alpha |v| F/|F|, with the norms of the disks and of the
+    walls taken apart (a wall's force is that of a whole side of contacts: in one norm with
+    the disks, the walls would steer the mixing of every disk), then a semi-implicit Euler
+    step. The reductions go through the blocks in order: results are bitwise independent
+    of the threads.
+    """
+    block_out = disks.block_out
+    coord = walls.coord
+    wall_vel = walls.vel
+    wall_mode = walls.mode
+    wall_target = walls.target
+    wall_force = walls.force
+    wall_stiff = walls.stiffness
+    thickness = prm.thickness
+    nblocks = block_out.shape[0]
+    fw = np.zeros(4)
+    for s in range(max_steps):
+        old_dt = fire[FIRE_DT]
+        step_prm = Params(prm.kn_wall, prm.inv_kappa, prm.mu, prm.mu_wall, prm.alpha,
+                          prm.gravity, old_dt, prm.thickness, prm.gain, prm.vmax,
+                          prm.half_skin2, prm.wall_reach)
+        if parallel:
+            pair_forces(disks, pairs, step_prm)
+            fire_gather(disks, pairs, walls, step_prm, fire_out)
+        else:
+            pair_forces_serial(disks, pairs, step_prm)
+            fire_gather_serial(disks, pairs, walls, step_prm, fire_out)
+        power = 0.0
+        f2 = 0.0
+        v2 = 0.0
+        for w in range(4):
+            wall_force[w] = 0.0
+            wall_stiff[w] = 0.0
+        for b in range(nblocks):
+            for w in range(4):
+                wall_force[w] += block_out[b, w]
+                wall_stiff[w] += block_out[b, 4 + w]
+            power += fire_out[b, 0]
+            f2 += fire_out[b, 1]
+            v2 += fire_out[b, 2]
+        height = coord[3] - coord[2]
+        width = coord[1] - coord[0]
+        wf2 = 0.0
+        wv2 = 0.0
+        for w in range(4):
+            fw[w] = 0.0
+            if wall_mode[w] == 1:
+                length = height if w < 2 else width
+                fw[w] = wall_target[w] * length * thickness - wall_force[w]
+                inward = -wall_vel[w] * (WALL_NX[w] + WALL_NY[w])
+                power += fw[w] * inward
+                wf2 += fw[w] * fw[w]
+                wv2 += inward * inward
+        reset = not power > 0.0
+        if reset:
+            fire[FIRE_NPOS] = 0.0
+            fire[FIRE_DT] = max(old_dt * FIRE_F_DEC, FIRE_DT_MIN * fire[FIRE_DT_MAX])
+            fire[FIRE_ALPHA] = FIRE_ALPHA_START
+        else:
+            fire[FIRE_NPOS] += 1.0
+            if fire[FIRE_NPOS] > FIRE_N_MIN:
+                fire[FIRE_DT] = min(old_dt * FIRE_F_INC, fire[FIRE_DT_MAX])
+                fire[FIRE_ALPHA] *= FIRE_F_ALPHA
+        alpha = fire[FIRE_ALPHA]
+        dt = fire[FIRE_DT]
+        mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+        mix_w = alpha * math.sqrt(wv2 / wf2) if wf2 > 0.0 else 0.0
+        step_prm = Params(prm.kn_wall, prm.inv_kappa, prm.mu, prm.mu_wall, prm.alpha,
+                          prm.gravity, dt, prm.thickness, prm.gain, prm.vmax,
+                          prm.half_skin2, prm.wall_reach)
+        if parallel:
+            fire_advance(disks, coord, step_prm, reset, old_dt, alpha, mix)
+        else:
+            fire_advance_serial(disks, coord, step_prm, reset, old_dt, alpha, mix)
+        for w in range(4):
+            if wall_mode[w] == 0:
+                wall_vel[w] = wall_target[w]
+                coord[w] += wall_vel[w] * dt
+                continue
+            sign = -(WALL_NX[w] + WALL_NY[w])  # +1 where inward is along the coordinate
+            inward = sign * wall_vel[w]
+            if reset:
+                coord[w] -= 0.5 * old_dt * wall_vel[w]
+                inward = 0.0
+            else:
+                inward = (1.0 - alpha) * inward + mix_w * fw[w]
+            inward += fw[w] / fire[FIRE_WALL_MASS + w] * dt
+            wall_vel[w] = sign * inward
+            coord[w] += wall_vel[w] * dt
+        maxd2 = 0.0
+        bad = 0.0
+        for b in range(nblocks):
+            if block_out[b, 8] > maxd2:
+                maxd2 = block_out[b, 8]
+            if block_out[b, 9] > bad:
+                bad = block_out[b, 9]
+        status = 0
+        if bad > 0.0:
+            status |= ST_BAD
+        if maxd2 > prm.half_skin2:
+            status |= ST_REBUILD
+        for w in range(4):
+            if abs(coord[w] - walls.ref[w]) > prm.wall_reach:
+                status |= ST_REBUILD
         if status != 0:
             return s + 1, status
     return max_steps, 0

@@ -30,14 +30,15 @@ import math
 
 import numpy as np
 
-from ..config import check_value, spec_of
+from ..config import ProtocolConfig, check_value, spec_of
 from ..errors import InputError
 from ..network.core import rattler_mask
 from . import _kernels as K
 from .interface import WALL_NAMES, BlowUpError, Engine, Measurement
 
 __all__ = ["DEMSystem", "Measurement", "BlowUpError", "critical_time_step", "check_disks",
-           "check_parameters", "WALL_NAMES", "PARALLEL_MIN", "MAX_SAFETY"]
+           "check_parameters", "WALL_NAMES", "PARALLEL_MIN", "MAX_SAFETY",
+           "FIRE_MAX_DT"]
 
 #: Largest accepted time step, in units of sqrt(m_min / k_max) (see the module notes):
 #: the bound of ``integration.safety_factor``.
@@ -45,6 +46,9 @@ MAX_SAFETY = spec_of("integration.safety_factor")[0].le
 
 #: From this many disks on, :class:`DEMSystem` uses threads by default.
 PARALLEL_MIN = 2000
+#: The default largest step of :meth:`DEMSystem.relax`, in units of
+#: :func:`critical_time_step`: that of ``protocol.fire_max_time_step``.
+FIRE_MAX_DT = ProtocolConfig.fire_max_time_step
 
 
 def critical_time_step(radius, density, thickness, stiffness_mode, effective_modulus, kn):
@@ -189,6 +193,12 @@ class DEMSystem(Engine):
     parallel : bool, optional
         Use numba's threads (default: from ``PARALLEL_MIN`` disks on). Results are bitwise
         the same either way.
+    fire_max_time_step : float
+        The largest step of :meth:`relax`, in units of :func:`critical_time_step` (as
+        ``safety_factor``); ``fire_max_dt`` is it in s.
+    fire_wall_mass : float
+        Mass of a servo wall in :meth:`relax`, in masses of the disks along it: its length
+        (when the relaxation starts) over the mean diameter, times the mean disk mass.
 
     Notes
     -----
@@ -203,12 +213,14 @@ class DEMSystem(Engine):
     """
 
     name = "builtin"
+    has_fire = True
 
     def __init__(self, position, radius, walls, *, density=2650.0, thickness=1.0,
                  stiffness_mode="deformability", effective_modulus=1.0e8, kn=1.0e8,
                  stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
                  gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
-                 servo_max_velocity=0.5, velocity=None, omega=None, parallel=None):
+                 servo_max_velocity=0.5, velocity=None, omega=None, parallel=None,
+                 fire_max_time_step=FIRE_MAX_DT, fire_wall_mass=3.0):
         pos, rad, wl = check_disks(position, radius, walls)
         n = pos.shape[0]
         dt, tc, skin = check_parameters(
@@ -252,6 +264,14 @@ class DEMSystem(Engine):
         self.wall_stiffness = np.zeros(4)
         self.wall_shear = np.zeros((n, 4))
         self.parallel = bool(n >= PARALLEL_MIN if parallel is None else parallel)
+        for name, value in (("fire_max_time_step", fire_max_time_step),
+                            ("fire_wall_mass", fire_wall_mass)):
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be positive and finite, got {value}", "DEMSystem")
+        self.fire_max_dt = float(fire_max_time_step) * tc
+        self.fire_wall_mass = float(fire_wall_mass)
+        # FIRE's state (step 0: not started; see _kernels.FIRE_*)
+        self.fire = np.zeros(K.FIRE_SIZE)
         self.step_count = 0
         self.block_out = np.zeros(((n + K.BLOCK - 1) // K.BLOCK, K._NCOL))
         self.nb_start = np.zeros(n + 1, np.int64)
@@ -330,6 +350,7 @@ class DEMSystem(Engine):
         # work arrays of the kernels: no state lives in them between steps
         self._scratch = np.empty((6, self.nb_j.shape[0]))
         self._frc = np.empty((3, self.n))
+        self._fire_out = np.empty((self.block_out.shape[0], 3))
 
     def _kernel_state(self, mu):
         """The kernels' view of the state: ``(Disks, PairList, WallSet, Params)``.
@@ -400,6 +421,78 @@ class DEMSystem(Engine):
                 break
         return done
 
+    def relax(self, n_steps, *, friction=None):
+        """Up to ``n_steps`` steps of the FIRE minimiser towards mechanical equilibrium.
+
+        The degrees of freedom are the disks' translations and the servo walls (pushed by
+        their target stress times their length, held by their contacts), so the relaxed
+        state has each servo wall at its stress; velocity walls keep their velocity. The
+        rotations keep the run's local damping. FIRE's state (its step, which grows up to
+        ``fire_max_dt``, and its mixing) carries over from one call to the next and is
+        part of :meth:`state_dict`; :meth:`end_relaxation` ends it. The steps
+        count in ``step_count`` like the others.
+
+        Parameters
+        ----------
+        n_steps : int
+        friction : float, optional
+            Disk-disk friction for these steps (default: the system's).
+
+        Returns
+        -------
+        steps : int
+
+        Raises
+        ------
+        BlowUpError
+            As :meth:`run`.
+
+        Notes
+        -----
+        Bitzek et al., "Structural relaxation made simple", PRL 97, 170201 (2006), with the
+        back step of FIRE 2.0 (Guenole et al., Comput. Mater. Sci. 175, 109584, 2020); the
+        constants are Bitzek's (``_kernels.FIRE_*``). See :func:`_kernels.fire_steps`.
+        """
+        mu = self.friction if friction is None else float(friction)
+        if self.fire[K.FIRE_DT] <= 0.0:
+            self._start_relaxation()
+        done = 0
+        while done < n_steps:
+            if self.needs_rebuild:
+                self.rebuild()
+            disks, pairs, walls, prm = self._kernel_state(mu)
+            steps, status = K.fire_steps(disks, pairs, walls, prm, self.fire, self._fire_out,
+                                         int(n_steps - done), self.parallel)
+            done += steps
+            self.step_count += steps
+            if status & K.ST_BAD:
+                raise BlowUpError(self._bad_reason(), self.step_count)
+            if status & K.ST_REBUILD:
+                self.needs_rebuild = True
+        return done
+
+    def end_relaxation(self):
+        """Leave the disks and walls at rest and FIRE's state cleared (the next
+        :meth:`relax` starts afresh): the minimiser's velocities are not a motion."""
+        self.fire[:] = 0.0
+        self.velocity[:] = 0.0
+        self.omega[:] = 0.0
+        self.wall_velocity[:] = 0.0
+
+    def _start_relaxation(self):
+        w = self.walls
+        lengths = np.array([w[3] - w[2]] * 2 + [w[1] - w[0]] * 2)
+        wall_mass = self.fire_wall_mass * lengths / (2.0 * self.radius.mean()) * self.mass.mean()
+        f = self.fire
+        f[K.FIRE_DT_MAX] = self.fire_max_dt
+        f[K.FIRE_DT] = min(self.dt, self.fire_max_dt)
+        f[K.FIRE_ALPHA] = K.FIRE_ALPHA_START
+        f[K.FIRE_NPOS] = 0.0
+        f[K.FIRE_WALL_MASS:K.FIRE_WALL_MASS + 4] = wall_mass
+        # FIRE's velocities are its own: it starts from rest
+        self.velocity[:] = 0.0
+        self.wall_velocity[:] = 0.0
+
     def _bad_reason(self):
         pos, w = self.position, self.walls
         finite = np.isfinite(pos).all(axis=1) & np.isfinite(self.omega)
@@ -461,11 +554,11 @@ class DEMSystem(Engine):
                "wall_integral_steps", "wall_integral_velocity",
                "wall_stiffness", "wall_shear", "nb_start", "nb_j", "shear", "nb_i", "pair_static",
                "rv_start", "rv_k", "wall_cand_start", "wall_cand",
-               "pair_force", "ref_position", "ref_walls", "block_out")
+               "pair_force", "ref_position", "ref_walls", "block_out", "fire")
     _SCALARS = ("n", "thickness", "mode", "emod_t", "kn_const", "kn_wall", "inv_kappa",
                 "friction", "wall_friction", "damping", "gravity", "servo_gain",
                 "servo_max_velocity", "critical_dt", "dt", "skin", "step_count",
-                "needs_rebuild", "parallel")
+                "needs_rebuild", "parallel", "fire_max_dt", "fire_wall_mass")
 
     def state_dict(self):
         """Everything the future of the run depends on, as a dict of numpy arrays."""
@@ -477,6 +570,10 @@ class DEMSystem(Engine):
     def from_state_dict(cls, state):
         """The system :meth:`state_dict` was taken from, exactly."""
         self = cls.__new__(cls)
+        # absent from the states of versions before FIRE: a relaxation not started
+        state = {"a_fire": np.zeros(K.FIRE_SIZE), "s_fire_max_dt": np.array(
+            FIRE_MAX_DT * float(state["s_critical_dt"])), "s_fire_wall_mass": np.array(
+            ProtocolConfig.fire_wall_mass), **state}
         for k in cls._ARRAYS:
             # copies: two systems restored from one dict must not share their state
             setattr(self, k, np.array(state[f"a_{k}"], order="C"))

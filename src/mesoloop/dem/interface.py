@@ -103,6 +103,8 @@ class Engine(abc.ABC):
     """
 
     name = "abstract"
+    #: Whether the engine has :meth:`relax` (the FIRE minimiser of the isotropic stage).
+    has_fire = False
 
     @classmethod
     def writes_files(cls):
@@ -142,6 +144,15 @@ class Engine(abc.ABC):
         number of steps done. Raises :class:`BlowUpError` naming the step and the disk
         when a disk gets a non-finite position or leaves the box.
         """
+
+    def relax(self, n_steps, *, friction=None):
+        """Up to ``n_steps`` steps of the FIRE minimiser, the servo walls among its degrees
+        of freedom (engines with ``has_fire``); returns the steps done."""
+        raise NotImplementedError(f"the {self.name} engine has no FIRE relaxation")
+
+    def end_relaxation(self):
+        """End a FIRE relaxation: disks and walls at rest (engines with ``has_fire``)."""
+        raise NotImplementedError(f"the {self.name} engine has no FIRE relaxation")
 
     @abc.abstractmethod
     def measure(self, friction=None):
