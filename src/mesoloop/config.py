@@ -252,6 +252,15 @@ class ProtocolConfig:
     compression (slow: local damping makes a loose sample resist as a plough). The stage
     ends when mean unbalanced force / mean contact force is below ``equilibrium_ratio``
     and every wall stress is within ``stress_tolerance`` of sigma0.
+
+    After the growth the packing is brought to that equilibrium one of two ways
+    (``isotropic_relaxation``): ``"damped"``, the run's dynamics (local damping, the servo
+    law: PFC's way), or ``"fire"``, the FIRE minimiser (Bitzek et al. 2006) with the
+    servo walls as its degrees of freedom, which reaches the same criterion in about 4
+    times fewer steps with a packing of the same kind (docs/dem.md, "The isotropic
+    stage"). Its steps are a minimiser's, not a motion: the simulated time of the stage
+    means nothing. ``"auto"`` is FIRE on the engines that have it (the built-in one) and
+    the damped way on the others (LAMMPS); ``config.toml`` records which one ran.
     """
 
     confining_stress: float = param(20.0e3, "sigma0 (20 kPa).", "Pa", gt=0)
@@ -265,6 +274,17 @@ class ProtocolConfig:
                                     "sigma0 at the end of the isotropic stage.", gt=0, lt=1)
     check_interval: int = param(200, "Steps between two equilibrium checks in the isotropic "
                                 "stage.", ge=1)
+    isotropic_relaxation: str = param("auto", "How the packing reaches equilibrium after "
+                                      "the growth: 'fire' (FIRE, the servo walls among its "
+                                      "degrees of freedom), 'damped' (local damping and the "
+                                      "servo law) or 'auto' (FIRE where the engine has it).",
+                                      choices=("auto", "fire", "damped"))
+    fire_max_time_step: float = param(0.75, "FIRE's largest step, in units of sqrt(m_min / "
+                                      "k_max) (the run's own step is "
+                                      "integration.safety_factor of that).", gt=0, le=1.0)
+    fire_wall_mass: float = param(3.0, "Mass of a servo wall under FIRE, in masses of the "
+                                  "disks along it (its length over the mean diameter times "
+                                  "the mean disk mass).", gt=0)
     max_isotropic_steps: int = param(5_000_000, "The isotropic stage gives up (error) after "
                                      "this many steps.", ge=1)
     loading_velocity: float = param(0.05, "Speed of the top wall, downwards (0.05).", "m/s",

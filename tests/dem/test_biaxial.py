@@ -55,7 +55,10 @@ def test_record_strains_follow_the_records_section():
 
 def test_run_directory_follows_the_design(reference_run, tiny_config):
     run, res = reference_run
-    assert load_config(run / "config.toml") == tiny_config
+    # the parameters as they ran: "auto" written as the relaxation the engine used
+    assert tiny_config.protocol.isotropic_relaxation == "auto"
+    assert load_config(run / "config.toml") == replace_values(
+        tiny_config, {"protocol": {"isotropic_relaxation": "fire"}})
     hist = pd.read_csv(run / "history.csv")
     # the design's columns first, in its order; the quantities the field reports beside
     # them (fabric, mobilised friction, ...) follow
@@ -153,7 +156,9 @@ def test_resume_repeats_the_uninterrupted_history(reference_run, tiny_config, tm
 
 def test_blow_up_stops_with_the_step_named_and_the_checkpoint_kept(tiny_config, tmp_path):
     run = tmp_path / "run"
-    run_biaxial(tiny_config, run, max_steps=3000)
+    # the damped isotropic stage: FIRE would halve a step that is too long until it is not
+    damped = replace_values(tiny_config, {"protocol": {"isotropic_relaxation": "damped"}})
+    run_biaxial(damped, run, max_steps=3000)
     ckpt = run / "checkpoint" / "state.npz"
     with np.load(ckpt) as z:
         state = {k: z[k] for k in z.files}

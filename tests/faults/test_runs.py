@@ -108,10 +108,16 @@ def test_two_writers_on_one_folder(medium, tmp_path):
     run = tmp_path / "run"
     first = _start("simulate", "--config", cfg, "--no-progress", "-o", run)
     _wait_for(run / rundir.CHECKPOINT, first)
-    second = _cli("simulate", "--preset", "demo", "--seed", "9", "--no-progress", "-o", run)
-    _one_line_error(second, "in use by another mesoloop command", "simulate")
-    analyse = _cli("analyse", run, "--no-progress")
-    _one_line_error(analyse, "in use by another mesoloop command")
+    # paused, so that it is surely still at work (holding the folder) while the others try
+    first.send_signal(signal.SIGSTOP)
+    try:
+        second = _cli("simulate", "--preset", "demo", "--seed", "9", "--no-progress", "-o",
+                      run)
+        _one_line_error(second, "in use by another mesoloop command", "simulate")
+        analyse = _cli("analyse", run, "--no-progress")
+        _one_line_error(analyse, "in use by another mesoloop command")
+    finally:
+        first.send_signal(signal.SIGCONT)
     out, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
     # the folder holds the first run only, complete

@@ -6,10 +6,12 @@ engine or LAMMPS, see :func:`make_engine`) and knows nothing else of how disks m
 
 Stages
 ------
-1. **isotropic**: the random loose sample is compressed by the four walls, each under the
-   servo law towards sigma0, with the disk-disk friction ``contact.prep_friction``, until
-   the mean unbalanced force over the mean contact force is below
-   ``protocol.equilibrium_ratio`` and every wall stress is within
+1. **isotropic**: the radii of the random loose sample grow between fixed walls, then the
+   four walls, each under the servo law towards sigma0, compress it with the disk-disk
+   friction ``contact.prep_friction`` (``protocol.isotropic_relaxation = "damped"``), or
+   FIRE relaxes disks and walls together (``"fire"``, :meth:`DEMSystem.relax
+   <mesoloop.dem.engine.DEMSystem.relax>`), until the mean unbalanced force over the mean
+   contact force is below ``protocol.equilibrium_ratio`` and every wall stress is within
    ``protocol.stress_tolerance`` of sigma0 (checked every ``protocol.check_interval``
    steps). A run started from a given packing (``start_from``) skips the radius growth
    and only confirms this equilibrium.
@@ -131,9 +133,9 @@ def _engine_class(name):
     raise InputError(f"unknown engine {name!r} (known: {', '.join(ENGINES)})", "engine")
 
 
-def _engine_options(config):
+def _engine_options(config, engine):
     s, c, i = config.sample, config.contact, config.integration
-    return dict(
+    out = dict(
         density=s.density, thickness=s.thickness,
         stiffness_mode=c.stiffness_mode, effective_modulus=c.effective_modulus, kn=c.kn,
         stiffness_ratio=c.stiffness_ratio, friction=c.friction, wall_friction=c.wall_friction,
@@ -141,6 +143,10 @@ def _engine_options(config):
         skin=i.skin * s.d_min, servo_gain=config.servo.gain,
         servo_max_velocity=config.servo.max_velocity,
         parallel={"auto": None, "yes": True, "no": False}[i.threads])
+    if _engine_class(engine).has_fire:
+        out.update(fire_max_time_step=config.protocol.fire_max_time_step,
+                   fire_wall_mass=config.protocol.fire_wall_mass)
+    return out
 
 
 def make_engine(config, position, radius, walls, engine="builtin", **options):
@@ -157,7 +163,8 @@ def make_engine(config, position, radius, walls, engine="builtin", **options):
     **options
         Passed on to the engine's class (e.g. ``servo_every`` for LAMMPS).
     """
-    return _engine_class(engine)(position, radius, walls, **_engine_options(config), **options)
+    return _engine_class(engine)(position, radius, walls, **_engine_options(config, engine),
+                                  **options)
 
 
 def system_from_config(config, engine="builtin"):
@@ -215,6 +222,8 @@ class _Driver:
         # steps and wall-clock seconds of each of rundir.DEM_PHASES, all sessions together
         self.phase_steps = np.zeros(3, np.int64)
         self.phase_wall = np.zeros(3)
+        # the isotropic stage's relaxation after the growth (resolved: never "auto" here)
+        self.fire = config.protocol.isotropic_relaxation == "fire"
 
     def grow(self):
         """Set the radii of the growth at the current step (a no-op once it is over)."""
@@ -303,6 +312,7 @@ class _Driver:
         phases = rundir.DEM_PHASES
         _io.write_json(self.run_dir / rundir.SIMULATION_META, {
             "status": status, "engine": self.engine_name,
+            "isotropic_relaxation": self.config.protocol.isotropic_relaxation,
             "steps": {**dict(zip(phases, self.phase_steps.tolist())),
                       "total": int(self.system.step_count)},
             "wall_time_s": {**dict(zip(phases, self.phase_wall.round(3).tolist())),
@@ -382,6 +392,8 @@ class _Driver:
         w = self.system.walls
         self.h0, self.w0 = w[3] - w[2], w[1] - w[0]
         self.stage = 1
+        if self.fire:
+            self.system.end_relaxation()
         isteps = self.config.servo.integral_steps
         self.system.set_walls(["servo", "servo", "velocity", "velocity"],
                               [p.confining_stress, p.confining_stress, p.bottom_velocity,
@@ -498,6 +510,7 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     if config is None:
         raise InputError("a configuration is needed for a new run", "config")
     validate(config)
+    config = _resolve_relaxation(config, engine)
     p = config.protocol
     # everything that may refuse the input comes before the first write
     if start_from is not None:
@@ -533,6 +546,21 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
         if writes:
             save_config(config, run_dir / rundir.CONFIG, header=header)
         return _run(driver, config, max_steps, progress, t_start)
+
+
+def _resolve_relaxation(config, engine):
+    """``config`` with ``protocol.isotropic_relaxation`` stated: "auto" becomes what the
+    engine does ("fire" where it has FIRE, else "damped"); "fire" on an engine without it
+    is refused."""
+    way = config.protocol.isotropic_relaxation
+    has_fire = _engine_class(engine).has_fire
+    if way == "fire" and not has_fire:
+        raise InputError(f"the {engine} engine has no FIRE relaxation: set it to 'damped' or "
+                         "'auto'", "protocol.isotropic_relaxation")
+    if way != "auto":
+        return config
+    return replace_values(config, {"protocol": {
+        "isotropic_relaxation": "fire" if has_fire else "damped"}}, source="engine")
 
 
 def _read_checkpoint(run_dir, writes):
@@ -652,7 +680,8 @@ def _chunk(driver, phase, p, c, budget, bar):
     elif phase == 1:
         to_check = p.check_interval - sysm.step_count % p.check_interval
         n = min(budget, to_check)
-        sysm.run(n, friction=c.prep_friction)
+        advance = sysm.relax if driver.fire else sysm.run
+        advance(n, friction=c.prep_friction)
         if sysm.step_count % p.check_interval == 0:
             me = sysm.measure(c.prep_friction)
             bar.ratio = me.unbalanced_ratio
