@@ -113,7 +113,7 @@ def main(argv=None):
         f = spread([r[m] for r in by["fire"]])
         fmt = "{:,.0f}" if m == "steps" else "{:.4f}"
 
-        def cell(x):
+        def cell(x, fmt=fmt):
             return f"{fmt.format(x[0])} ({fmt.format(x[1])}) [{fmt.format(x[2])}, " \
                    f"{fmt.format(x[3])}]"
 

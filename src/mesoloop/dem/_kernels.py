@@ -502,6 +502,39 @@ particle_pass = njit(parallel=True, cache=True, error_model="numpy")(_particle_p
 particle_pass_serial = njit(cache=True, error_model="numpy")(_twin(_particle_pass, "_serial"))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _wall_sums(block_out, force, stiffness):
+    """The normal force on each wall and its stiffness sum, from the blocks in order."""
+    for w in range(4):
+        force[w] = 0.0
+        stiffness[w] = 0.0
+    for b in range(block_out.shape[0]):
+        for w in range(4):
+            force[w] += block_out[b, w]
+            stiffness[w] += block_out[b, 4 + w]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _step_status(block_out, coord, ref_walls, prm):
+    """The status bits ``ST_BAD`` and ``ST_REBUILD`` after a step (walls moved)."""
+    maxd2 = 0.0
+    bad = 0.0
+    for b in range(block_out.shape[0]):
+        if block_out[b, 8] > maxd2:
+            maxd2 = block_out[b, 8]
+        if block_out[b, 9] > bad:
+            bad = block_out[b, 9]
+    status = 0
+    if bad > 0.0:
+        status |= ST_BAD
+    if maxd2 > prm.half_skin2:
+        status |= ST_REBUILD
+    for w in range(4):
+        if abs(coord[w] - ref_walls[w]) > prm.wall_reach:
+            status |= ST_REBUILD
+    return status
+
+
 @njit(cache=True, error_model="numpy")
 def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     """Advance up to ``max_steps`` steps; stop early on an event.
@@ -557,7 +590,6 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     thickness = prm.thickness
     gain = prm.gain
     vmax = prm.vmax
-    nblocks = block_out.shape[0]
     for s in range(max_steps):
         if parallel:
             pair_forces(disks, pairs, prm)
@@ -565,19 +597,7 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
         else:
             pair_forces_serial(disks, pairs, prm)
             particle_pass_serial(disks, pairs, walls, prm)
-        maxd2 = 0.0
-        bad = 0.0
-        for w in range(4):
-            wall_force[w] = 0.0
-            wall_stiff[w] = 0.0
-        for b in range(nblocks):
-            for w in range(4):
-                wall_force[w] += block_out[b, w]
-                wall_stiff[w] += block_out[b, 4 + w]
-            if block_out[b, 8] > maxd2:
-                maxd2 = block_out[b, 8]
-            if block_out[b, 9] > bad:
-                bad = block_out[b, 9]
+        _wall_sums(block_out, wall_force, wall_stiff)
         height = coord[3] - coord[2]
         width = coord[1] - coord[0]
         for w in range(4):
@@ -605,14 +625,7 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
                 wall_vel[w] = -u * (WALL_NX[w] + WALL_NY[w])
         for w in range(4):
             coord[w] += wall_vel[w] * dt
-        status = 0
-        if bad > 0.0:
-            status |= ST_BAD
-        if maxd2 > prm.half_skin2:
-            status |= ST_REBUILD
-        for w in range(4):
-            if abs(coord[w] - ref_walls[w]) > prm.wall_reach:
-                status |= ST_REBUILD
+        status = _step_status(block_out, coord, ref_walls, prm)
         if coord[3] - coord[2] <= stop_height:
             status |= ST_HEIGHT
         if status != 0:
@@ -798,16 +811,11 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
         else:
             pair_forces_serial(disks, pairs, step_prm)
             fire_gather_serial(disks, pairs, walls, step_prm, fire_out)
+        _wall_sums(block_out, wall_force, wall_stiff)
         power = 0.0
         f2 = 0.0
         v2 = 0.0
-        for w in range(4):
-            wall_force[w] = 0.0
-            wall_stiff[w] = 0.0
         for b in range(nblocks):
-            for w in range(4):
-                wall_force[w] += block_out[b, w]
-                wall_stiff[w] += block_out[b, 4 + w]
             power += fire_out[b, 0]
             f2 += fire_out[b, 1]
             v2 += fire_out[b, 2]
@@ -860,21 +868,7 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
             inward += fw[w] / fire[FIRE_WALL_MASS + w] * dt
             wall_vel[w] = sign * inward
             coord[w] += wall_vel[w] * dt
-        maxd2 = 0.0
-        bad = 0.0
-        for b in range(nblocks):
-            if block_out[b, 8] > maxd2:
-                maxd2 = block_out[b, 8]
-            if block_out[b, 9] > bad:
-                bad = block_out[b, 9]
-        status = 0
-        if bad > 0.0:
-            status |= ST_BAD
-        if maxd2 > prm.half_skin2:
-            status |= ST_REBUILD
-        for w in range(4):
-            if abs(coord[w] - walls.ref[w]) > prm.wall_reach:
-                status |= ST_REBUILD
+        status = _step_status(block_out, coord, walls.ref, prm)
         if status != 0:
             return s + 1, status
     return max_steps, 0

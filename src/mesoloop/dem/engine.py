@@ -404,13 +404,19 @@ class DEMSystem(Engine):
             If a disk gets a non-finite position or leaves the box; the state is then that
             of the bad step, so keep a checkpoint from before.
         """
+        return self._drive(K.run_steps, (float(stop_height),), n_steps, friction)
+
+    def _drive(self, kernel, extra, n_steps, friction):
+        """Call ``kernel(*state, *extra, max_steps, parallel)`` (:func:`_kernels.run_steps`
+        or :func:`_kernels.fire_steps`) until ``n_steps`` are done or it reports the
+        height; rebuild the lists when it asks. Returns the steps done."""
         mu = self.friction if friction is None else float(friction)
         done = 0
         while done < n_steps:
             if self.needs_rebuild:
                 self.rebuild()
-            steps, status = K.run_steps(*self._kernel_state(mu), float(stop_height),
-                                        int(n_steps - done), self.parallel)
+            steps, status = kernel(*self._kernel_state(mu), *extra, int(n_steps - done),
+                                   self.parallel)
             done += steps
             self.step_count += steps
             if status & K.ST_BAD:
@@ -453,23 +459,9 @@ class DEMSystem(Engine):
         back step of FIRE 2.0 (Guenole et al., Comput. Mater. Sci. 175, 109584, 2020); the
         constants are Bitzek's (``_kernels.FIRE_*``). See :func:`_kernels.fire_steps`.
         """
-        mu = self.friction if friction is None else float(friction)
         if self.fire[K.FIRE_DT] <= 0.0:
             self._start_relaxation()
-        done = 0
-        while done < n_steps:
-            if self.needs_rebuild:
-                self.rebuild()
-            disks, pairs, walls, prm = self._kernel_state(mu)
-            steps, status = K.fire_steps(disks, pairs, walls, prm, self.fire, self._fire_out,
-                                         int(n_steps - done), self.parallel)
-            done += steps
-            self.step_count += steps
-            if status & K.ST_BAD:
-                raise BlowUpError(self._bad_reason(), self.step_count)
-            if status & K.ST_REBUILD:
-                self.needs_rebuild = True
-        return done
+        return self._drive(K.fire_steps, (self.fire, self._fire_out), n_steps, friction)
 
     def end_relaxation(self):
         """Leave the disks and walls at rest and FIRE's state cleared (the next
