@@ -55,6 +55,11 @@ def test_summary_says_what_ran(small_run):
     assert "20 kPa" in s
     assert "mesoloop" in s and "numpy" in s
     assert "time: DEM simulation" in s
+    # the isotropic stage ran FIRE (the default): named, and its steps not counted as time
+    h = pd.read_csv(small_run / rundir.HISTORY)
+    assert "isotropic (FIRE)" in s
+    loading = h["time"].iloc[-1] - h["time"].iloc[0]
+    assert f"{loading:.4g} s simulated in the loading" in s
 
 
 def test_states_are_the_history_rows(small_run):

@@ -144,7 +144,9 @@ def stage_times(run, history):
     meta = _json(run / rundir.SIMULATION_META)
     try:
         steps, wall = meta["steps"], meta["wall_time_s"]
-        parts = [f"{name} {_duration(wall[name])} ({int(steps[name]):,} steps)"
+        fire = meta.get("isotropic_relaxation") == "fire"
+        parts = [f"{name}{' (FIRE)' if fire and name == 'isotropic' else ''} "
+                 f"{_duration(wall[name])} ({int(steps[name]):,} steps)"
                  for name in rundir.DEM_PHASES if steps.get(name)]
         sim = f"{_duration(wall['total'])}: " + ", ".join(parts)
         if meta.get("status") != "finished":
@@ -157,7 +159,12 @@ def stage_times(run, history):
             last = history.iloc[-1]
             sim += f"; {int(last['step']):,} steps"
     if history is not None and len(history) and "time" in history.columns:
-        sim += f"; {float(history['time'].iloc[-1]):.4g} s simulated"
+        if isinstance(meta, dict) and meta.get("isotropic_relaxation") == "fire":
+            # FIRE's steps are a minimiser's, not a motion: only the loading is simulated time
+            loading = float(history["time"].iloc[-1] - history["time"].iloc[0])
+            sim += f"; {loading:.4g} s simulated in the loading"
+        else:
+            sim += f"; {float(history['time'].iloc[-1]):.4g} s simulated"
     out.append(("DEM simulation", sim))
     ana = "not known"
     imeta = _json(run / rundir.INDEXES_META)
