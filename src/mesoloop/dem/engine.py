@@ -220,7 +220,8 @@ class DEMSystem(Engine):
                  stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
                  gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
                  servo_max_velocity=0.5, velocity=None, omega=None, parallel=None,
-                 fire_max_time_step=FIRE_MAX_DT, fire_wall_mass=3.0):
+                 fire_max_time_step=FIRE_MAX_DT,
+                 fire_wall_mass=ProtocolConfig.fire_wall_mass):
         pos, rad, wl = check_disks(position, radius, walls)
         n = pos.shape[0]
         dt, tc, skin = check_parameters(
@@ -264,12 +265,11 @@ class DEMSystem(Engine):
         self.wall_stiffness = np.zeros(4)
         self.wall_shear = np.zeros((n, 4))
         self.parallel = bool(n >= PARALLEL_MIN if parallel is None else parallel)
-        for name, value in (("fire_max_time_step", fire_max_time_step),
-                            ("fire_wall_mass", fire_wall_mass)):
-            if not (math.isfinite(value) and value > 0):
-                raise InputError(f"{name} must be positive and finite, got {value}", "DEMSystem")
-        self.fire_max_dt = float(fire_max_time_step) * tc
-        self.fire_wall_mass = float(fire_wall_mass)
+        # judged by the configuration's specs, as check_parameters judges the others
+        self.fire_max_dt = float(check_value("protocol.fire_max_time_step",
+                                             fire_max_time_step, "DEMSystem")) * tc
+        self.fire_wall_mass = float(check_value("protocol.fire_wall_mass", fire_wall_mass,
+                                                "DEMSystem"))
         # FIRE's state (step 0: not started; see _kernels.FIRE_*)
         self.fire = np.zeros(K.FIRE_SIZE)
         self.step_count = 0
