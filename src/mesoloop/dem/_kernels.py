@@ -753,6 +753,13 @@ fire_advance = njit(parallel=True, cache=True, error_model="numpy")(_fire_advanc
 fire_advance_serial = njit(cache=True, error_model="numpy")(_twin(_fire_advance, "_serial"))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _with_dt(prm, dt):
+    """``prm`` with the time step ``dt`` (FIRE's, which changes from step to step)."""
+    return Params(prm.kn_wall, prm.inv_kappa, prm.mu, prm.mu_wall, prm.alpha, prm.gravity, dt,
+                  prm.thickness, prm.gain, prm.vmax, prm.half_skin2, prm.wall_reach)
+
+
 @njit(cache=True, error_model="numpy")
 def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
     """Up to ``max_steps`` steps of FIRE; stop early when the lists need a rebuild.
@@ -802,9 +809,7 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
     fw = np.zeros(4)
     for s in range(max_steps):
         old_dt = fire[FIRE_DT]
-        step_prm = Params(prm.kn_wall, prm.inv_kappa, prm.mu, prm.mu_wall, prm.alpha,
-                          prm.gravity, old_dt, prm.thickness, prm.gain, prm.vmax,
-                          prm.half_skin2, prm.wall_reach)
+        step_prm = _with_dt(prm, old_dt)
         if parallel:
             pair_forces(disks, pairs, step_prm)
             fire_gather(disks, pairs, walls, step_prm, fire_out)
@@ -846,9 +851,7 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
         dt = fire[FIRE_DT]
         mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
         mix_w = alpha * math.sqrt(wv2 / wf2) if wf2 > 0.0 else 0.0
-        step_prm = Params(prm.kn_wall, prm.inv_kappa, prm.mu, prm.mu_wall, prm.alpha,
-                          prm.gravity, dt, prm.thickness, prm.gain, prm.vmax,
-                          prm.half_skin2, prm.wall_reach)
+        step_prm = _with_dt(prm, dt)
         if parallel:
             fire_advance(disks, coord, step_prm, reset, old_dt, alpha, mix)
         else:
