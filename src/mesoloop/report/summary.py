@@ -142,9 +142,10 @@ def stage_times(run, history):
     t_stats = max((t for t in (_mtime(run / rundir.PCA), _mtime(run / rundir.REGRESSION))
                    if t is not None), default=None)
     meta = _json(run / rundir.SIMULATION_META)
+    # FIRE's steps are a minimiser's, not a motion: named, and not counted as simulated time
+    fire = isinstance(meta, dict) and meta.get("isotropic_relaxation") == "fire"
     try:
         steps, wall = meta["steps"], meta["wall_time_s"]
-        fire = meta.get("isotropic_relaxation") == "fire"
         parts = [f"{name}{' (FIRE)' if fire and name == 'isotropic' else ''} "
                  f"{_duration(wall[name])} ({int(steps[name]):,} steps)"
                  for name in rundir.DEM_PHASES if steps.get(name)]
@@ -159,8 +160,7 @@ def stage_times(run, history):
             last = history.iloc[-1]
             sim += f"; {int(last['step']):,} steps"
     if history is not None and len(history) and "time" in history.columns:
-        if isinstance(meta, dict) and meta.get("isotropic_relaxation") == "fire":
-            # FIRE's steps are a minimiser's, not a motion: only the loading is simulated time
+        if fire:
             loading = float(history["time"].iloc[-1] - history["time"].iloc[0])
             sim += f"; {loading:.4g} s simulated in the loading"
         else:
