@@ -25,7 +25,6 @@ import os
 import statistics
 import sys
 import tempfile
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -51,9 +50,7 @@ def one_run(args):
                     "snapshot_fine_until": strain, "snapshot_every_coarse": strain}})
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
-        t0 = time.perf_counter()
         run_biaxial(cfg, run)
-        wall = time.perf_counter() - t0
         meta = json.loads((run / "simulation.json").read_text())
         net = read_snapshot(run / "snapshots" / "00000.npz")
         loops = find_loops(net)
@@ -61,7 +58,7 @@ def one_run(args):
     frac = loop_indexes(loops.sides, loops.area)["number_fraction"]
     return {
         "seed": seed, "way": way, "steps": meta["steps"]["isotropic"],
-        "seconds": meta["wall_time_s"]["isotropic"], "wall": wall,
+        "seconds": meta["wall_time_s"]["isotropic"],
         "phi": fabric.area_fraction(radius, net.meta["walls"]),
         "Z": 2.0 * contacts.shape[0] / n,
         "Zm": fabric.mechanical_coordination_number(contacts, n),
