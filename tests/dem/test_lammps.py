@@ -254,11 +254,14 @@ def test_servo_holds_the_target_stress_and_stop_height_is_exact():
 # ------------------------------------------------------------------------------ checkpoint
 @needs_lammps
 def test_checkpoint_round_trip_continues_the_run():
-    """state_dict -> npz -> from_state_dict: the same steps, to rounding.
+    """state_dict -> npz -> from_state_dict: the same steps, to rounding, on every restore.
 
     The restored run repeats the uninterrupted one exactly for the first steps; sums whose
     order LAMMPS may pick differently then make them part at the last bits (friction and
     local damping amplify that, as for any two runs), so 20 steps are compared at 1e-9 d.
+    The state is restored several times in one process: LAMMPS's restart does not hold the
+    pair style's global cutoff, and a restore that left it to whatever its memory held ran
+    with a wrong cutoff in some restores only (contacts dropped, or the box refused).
     """
     from mesoloop.dem.lammps import LammpsEngine
     pos, rad, walls = hex_packing()
@@ -273,21 +276,24 @@ def test_checkpoint_round_trip_continues_the_run():
         with np.load(buf) as z:
             state = {k: z[k] for k in z.files}
         e.run(20, friction=0.3)
-        f = LammpsEngine.from_state_dict(state)
-        try:
-            assert f.step_count == 300 and f.mu == 0.3
-            f.run(20, friction=0.3)
-            assert f.step_count == e.step_count == 320
-            d = 2 * rad.min()
-            assert np.abs(f.position - e.position).max() < 1e-9 * d
-            np.testing.assert_allclose(f.walls, e.walls, rtol=1e-12)
-            np.testing.assert_allclose(f.wall_integral_velocity, e.wall_integral_velocity,
-                                       rtol=1e-6, atol=1e-12)
-            mf, me = f.measure(), e.measure()
-            np.testing.assert_array_equal(mf.contacts, me.contacts)
-            np.testing.assert_allclose(mf.shear_force, me.shear_force, rtol=1e-6, atol=1e-9)
-        finally:
-            f.close()
+        me = e.measure()
+        d = 2 * rad.min()
+        for _ in range(12):
+            f = LammpsEngine.from_state_dict(state)
+            try:
+                assert f.step_count == 300 and f.mu == 0.3
+                f.run(20, friction=0.3)
+                assert f.step_count == e.step_count == 320
+                assert np.abs(f.position - e.position).max() < 1e-9 * d
+                np.testing.assert_allclose(f.walls, e.walls, rtol=1e-12)
+                np.testing.assert_allclose(f.wall_integral_velocity, e.wall_integral_velocity,
+                                           rtol=1e-6, atol=1e-12)
+                mf = f.measure()
+                np.testing.assert_array_equal(mf.contacts, me.contacts)
+                np.testing.assert_allclose(mf.shear_force, me.shear_force, rtol=1e-6,
+                                           atol=1e-9)
+            finally:
+                f.close()
     finally:
         e.close()
 

@@ -430,9 +430,10 @@ thickness
         """Everything a restart file does not hold: pair coefficients, fixes, variables."""
         p = self._p
         g = self.generation
-        lines = []
-        if g == 0:
-            lines.append("pair_style granular")
+        # after read_restart too: LAMMPS restores the pair style but not its global cutoff,
+        # which only pair_style sets (left unset, init_one may read it as a cutoff and drop
+        # contacts or refuse the box); the same style again keeps the pair and its history
+        lines = ["pair_style granular"]
         lines += self._pair_coeff_commands(self.mu)
         # no spatial sorting of the atoms: a resumed run then holds them in the order the
         # uninterrupted one does, and sums over atoms (the wall forces) agree to the bit; a
