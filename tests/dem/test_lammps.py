@@ -278,7 +278,7 @@ def test_checkpoint_round_trip_continues_the_run():
         e.run(20, friction=0.3)
         me = e.measure()
         d = 2 * rad.min()
-        for _ in range(12):
+        for _ in range(30):
             f = LammpsEngine.from_state_dict(state)
             try:
                 assert f.step_count == 300 and f.mu == 0.3
