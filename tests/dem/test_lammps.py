@@ -254,14 +254,14 @@ def test_servo_holds_the_target_stress_and_stop_height_is_exact():
 # ------------------------------------------------------------------------------ checkpoint
 @needs_lammps
 def test_checkpoint_round_trip_continues_the_run():
-    """state_dict -> npz -> from_state_dict: the same steps, to rounding, on every restore.
+    """state_dict -> npz -> from_state_dict: the same steps, bitwise, on every restore.
 
-    The restored run repeats the uninterrupted one exactly for the first steps; sums whose
-    order LAMMPS may pick differently then make them part at the last bits (friction and
-    local damping amplify that, as for any two runs), so 20 steps are compared at 1e-9 d.
-    The state is restored several times in one process: LAMMPS's restart does not hold the
-    pair style's global cutoff, and a restore that left it to whatever its memory held ran
-    with a wrong cutoff in some restores only (contacts dropped, or the box refused).
+    On the same number of ranks the atoms stay in their order and the neighbour lists are
+    built alike, so the resumed run repeats the uninterrupted one to the bit. The state is
+    restored 30 times in one process: LAMMPS's restart does not hold the pair style's global
+    cutoff, and a restore that left it to whatever its memory held ran with a wrong cutoff
+    in some restores only (contacts dropped, the box refused, or other neighbour lists whose
+    other order of summation parted the runs at the last bits).
     """
     from mesoloop.dem.lammps import LammpsEngine
     pos, rad, walls = hex_packing()
@@ -277,21 +277,19 @@ def test_checkpoint_round_trip_continues_the_run():
             state = {k: z[k] for k in z.files}
         e.run(20, friction=0.3)
         me = e.measure()
-        d = 2 * rad.min()
         for _ in range(30):
             f = LammpsEngine.from_state_dict(state)
             try:
                 assert f.step_count == 300 and f.mu == 0.3
                 f.run(20, friction=0.3)
                 assert f.step_count == e.step_count == 320
-                assert np.abs(f.position - e.position).max() < 1e-9 * d
-                np.testing.assert_allclose(f.walls, e.walls, rtol=1e-12)
-                np.testing.assert_allclose(f.wall_integral_velocity, e.wall_integral_velocity,
-                                           rtol=1e-6, atol=1e-12)
+                np.testing.assert_array_equal(f.position, e.position)
+                np.testing.assert_array_equal(f.walls, e.walls)
+                np.testing.assert_array_equal(f.wall_integral_velocity,
+                                              e.wall_integral_velocity)
                 mf = f.measure()
                 np.testing.assert_array_equal(mf.contacts, me.contacts)
-                np.testing.assert_allclose(mf.shear_force, me.shear_force, rtol=1e-6,
-                                           atol=1e-9)
+                np.testing.assert_array_equal(mf.shear_force, me.shear_force)
             finally:
                 f.close()
     finally:
@@ -359,3 +357,62 @@ def test_mpiexec_command_and_bad_arguments():
         make(pos, rad, walls, servo_every=0)
     with pytest.raises(InputError, match="safety_factor"):
         make(pos, rad, walls, safety_factor=2.0)
+
+
+_RESUME_SCRIPT = """
+import json, sys
+import numpy as np
+from mesoloop.dem.lammps import LammpsEngine
+mode, path, state_path = sys.argv[1:4]
+if mode == "write":
+    d = np.load(path)
+    e = LammpsEngine(d["position"], d["radius"], d["walls"], stiffness_mode="deformability",
+                     damping=0.7, friction=0.3)
+    e.set_walls(["servo", "servo", "velocity", "velocity"], [2e4, 2e4, 0.0, -0.05],
+                [50, 50, 0, 0])
+    e.run(300)
+    state = e.state_dict()
+    if e.rank == 0:
+        np.savez(state_path, **state)
+else:
+    with np.load(state_path) as z:
+        e = LammpsEngine.from_state_dict({k: z[k] for k in z.files})
+e.run(30)
+m = e.measure()
+if e.rank == 0:
+    print(json.dumps(dict(ranks=e.n_ranks, step=e.step_count, position=e.position.tolist(),
+                          walls=e.walls.tolist(), contacts=m.contacts.tolist())))
+e.close()
+"""
+
+
+@needs_lammps
+def test_a_state_written_on_two_ranks_resumes_on_one_and_on_two(tmp_path):
+    """A checkpoint is not tied to the ranks that wrote it.
+
+    Written on 2 ranks after 300 steps, then 30 steps: resumed on 2 ranks the run repeats
+    the uninterrupted one bitwise; resumed on 1 rank the contacts are the same and the
+    centres agree to 1e-9 d (another decomposition may sum forces in another order; here
+    they came out bitwise the same too when measured).
+    """
+    from mesoloop.dem.lammps import mpiexec_command
+    pos, rad, walls = hex_packing()
+    np.savez(tmp_path / "p.npz", position=pos, radius=rad, walls=walls)
+    script = tmp_path / "resume.py"
+    script.write_text(textwrap.dedent(_RESUME_SCRIPT))
+    state = tmp_path / "state.npz"
+    out = {}
+    for n, mode in ((2, "write"), (2, "read"), (1, "read")):
+        cmd = mpiexec_command(n, [sys.executable, str(script), mode, str(tmp_path / "p.npz"),
+                                  str(state)])
+        r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stderr[-3000:]
+        out[n, mode] = json.loads(r.stdout.strip().splitlines()[-1])
+    ref, same, one = out[2, "write"], out[2, "read"], out[1, "read"]
+    assert (ref["ranks"], same["ranks"], one["ranks"]) == (2, 2, 1)
+    assert ref["step"] == same["step"] == one["step"] == 330
+    assert same["position"] == ref["position"] and same["walls"] == ref["walls"]
+    assert one["contacts"] == ref["contacts"]
+    d = 2 * rad.min()
+    assert np.abs(np.array(one["position"]) - np.array(ref["position"])).max() < 1e-9 * d
+    np.testing.assert_allclose(one["walls"], ref["walls"], rtol=1e-12)
