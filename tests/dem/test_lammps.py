@@ -416,3 +416,47 @@ def test_a_state_written_on_two_ranks_resumes_on_one_and_on_two(tmp_path):
     d = 2 * rad.min()
     assert np.abs(np.array(one["position"]) - np.array(ref["position"])).max() < 1e-9 * d
     np.testing.assert_allclose(one["walls"], ref["walls"], rtol=1e-12)
+
+
+def _mesoloop(*args):
+    # a process of its own: --ranks starts mpiexec on this very command line
+    return subprocess.run([sys.executable, "-m", "mesoloop", *map(str, args)], check=False,
+                          capture_output=True, text=True, timeout=300)
+
+
+@needs_lammps
+def test_cli_run_stops_and_resumes_on_other_numbers_of_ranks(tmp_path):
+    """``simulate --engine lammps``: 1 rank to 8,000 steps (the growth), ``--ranks 2`` to
+    25,000 (the isotropic stage), 1 rank to the end; each stop's checkpoint holds its step
+    and the run ends as a finished one whose isotropic stage met the criterion."""
+    from mesoloop import rundir
+    from mesoloop.config import preset
+    run = tmp_path / "run"
+    common = ["--engine", "lammps", "--no-progress"]
+    res = _mesoloop("simulate", "--preset", "demo", "--particles", 60,
+                    "--max-axial-strain", 0.001, "--max-steps", 8000, *common, "-o", run)
+    assert res.returncode == 0, res.stderr
+    for ranks, stop in ((2, 25000), (None, None)):
+        with np.load(run / rundir.CHECKPOINT) as z:
+            assert int(z["s_step_count"]) == (8000 if ranks else 25000)
+        extra = (["--ranks", ranks] if ranks else []) + (["--max-steps", stop] if stop else [])
+        res = _mesoloop("simulate", "--resume", run, *extra, *common)
+        assert res.returncode == 0, res.stderr
+    sim = json.loads((run / rundir.SIMULATION_META).read_text())
+    assert sim["status"] == "finished" and sim["engine"] == "lammps"
+    assert sim["steps"]["total"] > 25000 and sim["steps"]["growth"] > 8000
+    import pandas as pd
+    history = pd.read_csv(run / rundir.HISTORY)
+    iso = history[history["stage"] == "isotropic"].iloc[-1]
+    protocol = preset("demo").protocol
+    assert iso["unbalanced_ratio"] <= protocol.equilibrium_ratio
+    assert abs(iso["sigma3"] / protocol.confining_stress - 1) <= protocol.stress_tolerance
+    assert history["axial_strain"].iloc[-1] >= 0.001
+
+
+def test_cli_ranks_need_the_lammps_engine(tmp_path):
+    res = _mesoloop("simulate", "--ranks", 2, "--preset", "demo", "-o", tmp_path / "run")
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [
+        "mesoloop: error: --ranks: MPI ranks are for the LAMMPS engine; add --engine lammps"]
+    assert not (tmp_path / "run").exists()
