@@ -397,10 +397,10 @@ def _dem_options(func):
                      help="Set one parameter (repeatable), e.g. --set "
                           "contact.friction=0.3; applied after --config and the options "
                           "above."),
-        click.option("--engine", type=click.Choice(["builtin", "lammps"]), default="builtin",
-                     show_default=True,
-                     help="The DEM engine: ours, or LAMMPS (mesoloop[lammps]; under MPI "
-                          "for runs that outgrow one machine)."),
+        click.option("--engine", type=click.Choice(["builtin", "lammps"]), default=None,
+                     help="The DEM engine: ours (builtin, the default), or LAMMPS "
+                          "(mesoloop[lammps]; under MPI for runs that outgrow one "
+                          "machine). A resumed run carries on with its checkpoint's."),
         click.option("--ranks", type=click.IntRange(min=1), default=None,
                      help="Run under the mpiexec of the mpich wheel with this many MPI "
                           "ranks (--engine lammps; for users without an MPI "
@@ -435,6 +435,24 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
     if max_axial_strain is not None:
         overrides.setdefault("protocol", {})["max_axial_strain"] = max_axial_strain
     return resolve_config(preset_name, config_file, overrides, sets)
+
+
+def _engine_for(engine, resume_dir):
+    """The engine asked for; else, resuming, the one that wrote the checkpoint; else ours."""
+    if engine is not None:
+        return engine
+    if resume_dir is not None:
+        import zipfile
+
+        import numpy as np
+
+        from .rundir import CHECKPOINT
+        try:
+            with np.load(os.path.join(resume_dir, CHECKPOINT)) as z:
+                return str(z["d_engine"])
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+            pass  # no readable checkpoint: the resume itself says what is wrong with it
+    return "builtin"
 
 
 def _under_mpi(ranks, engine):
@@ -483,6 +501,7 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
     """DEM biaxial compression test (the paper's Section 3.1) -> run directory."""
     from .dem import run_biaxial
 
+    engine = _engine_for(engine, resume)
     _under_mpi(ranks, engine)
     if resume is not None and out is not None and out != resume:
         raise InputError("give either --resume RUN or -o RUN, not both", "--resume")
@@ -626,6 +645,7 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
     from .pipeline import run_study
 
+    engine = _engine_for(engine, out if resume else None)
     _under_mpi(ranks, engine)
     config = _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain,
                          sets, start_from)

@@ -440,8 +440,14 @@ def test_cli_run_stops_and_resumes_on_other_numbers_of_ranks(tmp_path):
         with np.load(run / rundir.CHECKPOINT) as z:
             assert int(z["s_step_count"]) == (8000 if ranks else 25000)
         extra = (["--ranks", ranks] if ranks else []) + (["--max-steps", stop] if stop else [])
-        res = _mesoloop("simulate", "--resume", run, *extra, *common)
+        # without --engine: the checkpoint's engine
+        res = _mesoloop("simulate", "--resume", run, *extra, "--no-progress")
         assert res.returncode == 0, res.stderr
+    before = (run / rundir.CHECKPOINT).read_bytes()
+    res = _mesoloop("simulate", "--resume", run, "--engine", "builtin", "--no-progress")
+    assert res.returncode == 2
+    assert "written by the 'lammps' engine, not 'builtin'" in res.stderr
+    assert (run / rundir.CHECKPOINT).read_bytes() == before
     sim = json.loads((run / rundir.SIMULATION_META).read_text())
     assert sim["status"] == "finished" and sim["engine"] == "lammps"
     assert sim["steps"]["total"] > 25000 and sim["steps"]["growth"] > 8000

@@ -274,7 +274,8 @@ class _Driver:
         name = str(st["d_engine"])
         if name != self.engine_name:
             raise InputError(f"the checkpoint was written by the {name!r} engine, not "
-                             f"{self.engine_name!r}; resume with --engine {name}",
+                             f"{self.engine_name!r}; resume with --engine {name} (or "
+                             "without --engine)",
                              self.run_dir / rundir.CHECKPOINT)
         self.system = _engine_class(name).from_state_dict(st)
         self.stage = int(st["d_stage"])
