@@ -437,29 +437,13 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
     return resolve_config(preset_name, config_file, overrides, sets)
 
 
-def _engine_for(engine, resume_dir):
-    """The engine asked for; else, resuming, the one that wrote the checkpoint; else ours."""
-    if engine is not None:
-        return engine
-    if resume_dir is not None:
-        import zipfile
-
-        import numpy as np
-
-        from .rundir import CHECKPOINT
-        try:
-            with np.load(os.path.join(resume_dir, CHECKPOINT)) as z:
-                return str(z["d_engine"])
-        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
-            pass  # no readable checkpoint: the resume itself says what is wrong with it
-    return "builtin"
-
-
-def _under_mpi(ranks, engine):
+def _under_mpi(ranks, engine, run_dir, resume):
     """With ``--ranks N``: run this very command under the mpich wheel's mpiexec and exit."""
     if ranks is None:
         return
-    if engine != "lammps":
+    from .dem.biaxial import run_engine
+
+    if run_engine(engine, run_dir, resume) != "lammps":
         raise InputError("MPI ranks are for the LAMMPS engine; add --engine lammps", "--ranks")
     import subprocess
 
@@ -501,8 +485,7 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
     """DEM biaxial compression test (the paper's Section 3.1) -> run directory."""
     from .dem import run_biaxial
 
-    engine = _engine_for(engine, resume)
-    _under_mpi(ranks, engine)
+    _under_mpi(ranks, engine, resume, resume is not None)
     if resume is not None and out is not None and out != resume:
         raise InputError("give either --resume RUN or -o RUN, not both", "--resume")
     run_dir = resume if resume is not None else out
@@ -645,8 +628,7 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
     from .pipeline import run_study
 
-    engine = _engine_for(engine, out if resume else None)
-    _under_mpi(ranks, engine)
+    _under_mpi(ranks, engine, out, resume)
     config = _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain,
                          sets, start_from)
     res = run_study(config, out, resume=resume, images=images, method=method,

@@ -391,7 +391,7 @@ class StudyResult:
 
 
 def run_study(config=None, run_dir=None, *, resume=False, images=True, method=None,
-              progress=False, engine="builtin", jobs=None, dask=None, start_from=None,
+              progress=False, engine=None, jobs=None, dask=None, start_from=None,
               max_steps=None, engine_options=None, echo=None):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
 
@@ -411,7 +411,8 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
     method : str, optional
         Indexes used by the statistics (default ``image``, else ``graph_junctions``).
     progress : bool
-    engine : {"builtin", "lammps"}
+    engine : {"builtin", "lammps"}, optional
+        Default: the built-in one for a new run, the checkpoint's for a resumed one.
     jobs, dask
         Parallelism of the analysis (:func:`analyse_run`).
     start_from : path, optional

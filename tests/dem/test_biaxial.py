@@ -312,3 +312,17 @@ def test_start_from_a_packing(reference_run, tiny_config, tmp_path):
     with pytest.raises(InputError, match="has no walls"):
         run_biaxial(tiny_config, tmp_path / "never", start_from=bad)
     assert not (tmp_path / "never").exists()
+
+
+def test_run_engine_named_else_the_checkpoints_else_builtin(tmp_path):
+    from mesoloop.dem.biaxial import run_engine
+
+    run = tmp_path / "run"
+    assert run_engine(None, run, resume=True) == "builtin"  # no checkpoint: the resume says so
+    (run / rundir.CHECKPOINT_DIR).mkdir(parents=True)
+    (run / rundir.CHECKPOINT).write_bytes(b"not a zip")
+    assert run_engine(None, run, resume=True) == "builtin"
+    np.savez(run / rundir.CHECKPOINT, d_engine=np.array("lammps"))
+    assert run_engine(None, run, resume=True) == "lammps"
+    assert run_engine(None, run, resume=False) == "builtin"
+    assert run_engine("builtin", run, resume=True) == "builtin"

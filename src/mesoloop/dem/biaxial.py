@@ -57,7 +57,7 @@ from .interface import BlowUpError
 from .sample import make_sample
 
 __all__ = ["HISTORY_COLUMNS", "ENGINES", "BiaxialResult", "run_biaxial", "record_strains",
-           "make_engine", "system_from_config"]
+           "make_engine", "system_from_config", "run_engine"]
 
 #: The engines by name: the class is imported when an engine is made.
 ENGINES = ("builtin", "lammps")
@@ -131,6 +131,35 @@ def _engine_class(name):
 
         return LammpsEngine
     raise InputError(f"unknown engine {name!r} (known: {', '.join(ENGINES)})", "engine")
+
+
+def run_engine(engine=None, run_dir=None, resume=False):
+    """The engine a run goes on with: the one named; else, resuming, the one that wrote the
+    run's checkpoint; else the built-in one.
+
+    Parameters
+    ----------
+    engine : {"builtin", "lammps"}, optional
+    run_dir : path, optional
+    resume : bool
+
+    Returns
+    -------
+    str
+        Where the checkpoint cannot be read, "builtin": the resume itself then says what
+        is wrong with it.
+    """
+    if engine is not None:
+        return engine
+    if resume and run_dir is not None:
+        import zipfile
+
+        try:
+            with np.load(Path(run_dir) / rundir.CHECKPOINT) as z:
+                return str(z["d_engine"])
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+            pass
+    return "builtin"
 
 
 def _engine_options(config, engine):
@@ -445,7 +474,7 @@ def _config_difference(saved_toml, config):
 
 
 def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, progress=False,
-                engine="builtin", start_from=None, engine_options=None):
+                engine=None, start_from=None, engine_options=None):
     """Run the biaxial test (or carry on with one) and write its run directory.
 
     Parameters
@@ -463,8 +492,9 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     progress : bool
         Show progress bars on stderr: the isotropic stage's approach to the equilibrium
         criterion, then the axial strain with q and steps/s.
-    engine : {"builtin", "lammps"}
-        The engine that moves the disks.
+    engine : {"builtin", "lammps"}, optional
+        The engine that moves the disks (default: the built-in one for a new run, the
+        checkpoint's for a resumed one; see :func:`run_engine`).
     start_from : path, optional
         A snapshot (``.npz`` with positions, radii and walls) to start from instead of the
         random sample and its radius growth: the isotropic stage then only brings it to
@@ -491,6 +521,7 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     if max_steps is not None and max_steps < 0:
         raise InputError(f"must not be negative, got {max_steps}", "max_steps")
     options = dict(engine_options or {})
+    engine = run_engine(engine, run_dir, resume)
     engine_cls = _engine_class(engine)  # an unknown or missing engine is refused first
     writes = engine_cls.writes_files()
     lock = rundir.RunLock(run_dir, "simulate") if writes else _NoLock()
