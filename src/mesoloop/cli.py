@@ -640,3 +640,65 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
     if sim.status == "max_steps" and sim.writes:
         click.echo(f"stopped at {sim.steps} steps (--max-steps); carry on with: "
                    f"mesoloop run --resume -o {out}")
+
+
+# ---------------------------------------------------------------------------------------
+# ensemble (many studies: seeds x sweeps)
+# ---------------------------------------------------------------------------------------
+
+@main.command("ensemble")
+@click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
+              help="Ensemble folder (new or empty, or the ensemble to carry on).")
+@click.option("--preset", "preset_name", type=click.Choice(["paper", "demo"]), default=None,
+              help="Base parameter set (default: paper, or the --config file's preset).")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML parameter file for the base parameters.")
+@click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+              help="Set one base parameter (repeatable), as for run.")
+@click.option("--seeds", default=None, metavar="N|A-B",
+              help="Seeds of the members: N (0 to N-1) or A-B (default 1 seed, 0).")
+@click.option("--sweep", "sweeps", multiple=True, metavar="SECTION.KEY=V1,V2,...",
+              help="Sweep a parameter (repeatable): the members are the product of the "
+                   "seeds and every swept value.")
+@click.option("--images/--no-images", default=True, show_default=True,
+              help="Members also recognise their loops from rendered images.")
+@click.option("--retry-failed", is_flag=True, help="Run the failed members again.")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Members at a time, in processes, each on cores/N engine threads.")
+@click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
+              help="Send the members to this dask.distributed scheduler (mesoloop[dask]); "
+                   "the folder must be shared with the workers.")
+@_progress_option
+def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, retry_failed,
+                 jobs, dask_address, progress):
+    """Many studies: members = seeds x swept values, each a run directory
+    (OUT/members/NAME/), then their bands, statistics, claims and OUT/report.html.
+
+    The same command on the same folder carries on with the unfinished members. Exit
+    code 4 when some members failed (the others are aggregated; OUT/ensemble.json and the
+    report give each failure's reason).
+    """
+    from pathlib import Path
+
+    from .ensemble import (ENSEMBLE_FILE, EXIT_SOME_FAILED, ensemble_spec, parse_seeds,
+                           run_ensemble)
+
+    given = preset_name or config_file or sets or seeds or sweeps
+    if given or not (Path(out) / ENSEMBLE_FILE).is_file():
+        from .config import resolve_config
+
+        spec = ensemble_spec(resolve_config(preset_name, config_file, None, sets),
+                             parse_seeds(seeds or "1"), sweeps, images=images)
+    else:
+        spec = None  # carry on with the folder's own member set
+    res = run_ensemble(out, spec, jobs=jobs, dask=dask_address, progress=progress,
+                       retry_failed=retry_failed, echo=click.echo)
+    if res.interrupted:
+        click.echo(f"interrupted; members checkpointed; carry on with the same command")
+        sys.exit(130)
+    click.echo(f"{len(res.finished)} of {len(res.members)} members finished: wrote "
+               f"{res.outputs.get('report')}")
+    if res.failed:
+        for name, reason in res.failed.items():
+            click.echo(f"mesoloop: member {name} failed: {reason}", err=True)
+        sys.exit(EXIT_SOME_FAILED)
