@@ -15,6 +15,7 @@ import sys
 
 import click
 
+from .config import AnalysisConfig
 from .errors import BlowUpError, InputError
 
 __all__ = ["main"]
@@ -209,8 +210,9 @@ def network(out, allow_crossings, **inputs):
               help="Image file (.png, .tif, .tiff).")
 @click.option("--px-per-m", type=float, default=None, help="Scale in pixels per metre.")
 @click.option("--px-per-diameter", type=float, default=None,
-              help="Scale in pixels per mean particle diameter (default 20).")
-@click.option("--line-width", type=float, default=2.0, show_default=True,
+              help="Scale in pixels per mean particle diameter (default "
+                   f"{AnalysisConfig.px_per_diameter:g}).")
+@click.option("--line-width", type=float, default=AnalysisConfig.line_width, show_default=True,
               help="Line width in pixels (of the mean force with --width-by-force).")
 @click.option("--width-by-force", is_flag=True, help="Line width proportional to normal force.")
 @click.option("--antialias/--no-antialias", default=True, show_default=True)
@@ -251,9 +253,9 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               help="Keep the fewest components whose cumulative variance reaches this percent.")
 @click.option("--strain-percent", is_flag=True,
               help="Regress strains in percent (x100), as the paper's eqs. 13-14 do.")
-@click.option("--max-iter", type=int, default=25, show_default=True,
-              help="Most varimax sweeps (SPSS's default is 25).")
-@click.option("--tol", type=float, default=1e-5, show_default=True,
+@click.option("--max-iter", type=int, default=AnalysisConfig.varimax_max_iter,
+              show_default=True, help="Most varimax sweeps (SPSS's default is 25).")
+@click.option("--tol", type=float, default=AnalysisConfig.varimax_tol, show_default=True,
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
 def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components,
               min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol):
@@ -313,9 +315,9 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
               help="Also run FAST, Harris and SUSAN on Image III (compare.png).")
 @click.option("--include-border", is_flag=True,
               help="Count loops cut by the image border in the statistics.")
-@click.option("--min-area", type=int, default=8, show_default=True,
+@click.option("--min-area", type=int, default=AnalysisConfig.min_area, show_default=True,
               help="Loop interiors under this many pixels are noise specks.")
-@click.option("--probe", type=int, default=2, show_default=True,
+@click.option("--probe", type=int, default=AnalysisConfig.probe, show_default=True,
               help="Q-Y probe distance d in pixels.")
 @click.option("--flatten", type=int, default=None, metavar="PX",
               help="Even out uneven illumination first (background window in pixels, "
@@ -327,8 +329,9 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
               help="Scale the image was rendered at (as for 'mesoloop render'); not needed "
                    "for images that mesoloop wrote, which hold their pixel mapping.")
 @click.option("--truth-px-per-diameter", type=float, default=None,
-              help="Scale in px per mean diameter the image was rendered at (default 20; "
-                   "not needed for images that mesoloop wrote).")
+              help="Scale in px per mean diameter the image was rendered at (default "
+                   f"{AnalysisConfig.px_per_diameter:g}; not needed for images that "
+                   "mesoloop wrote).")
 @click.option("--truth-margin", type=int, default=10, show_default=True,
               help="Margin in pixels the image was rendered with.")
 @_progress_option
@@ -395,8 +398,8 @@ def _dem_options(func):
                           "RUN/config.toml)."),
         click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
                      help="Set one parameter (repeatable), e.g. --set "
-                          "contact.friction=0.3; applied after --config and the options "
-                          "above."),
+                          "contact.friction=0.3 (with run also analysis.KEY=VALUE); "
+                          "applied after --config and the options above."),
         click.option("--engine", type=click.Choice(["builtin", "lammps"]), default=None,
                      help="The DEM engine: ours (builtin, the default), or LAMMPS "
                           "(mesoloop[lammps]; under MPI for runs that outgrow one "
@@ -423,7 +426,7 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
 
     given = [preset_name, particles, max_axial_strain, seed, config_file, start_from]
     if resume:
-        if any(v is not None for v in given) or sets:
+        if any(v is not None for v in given) or _dem_sets(sets):
             raise InputError("a resumed run keeps its RUN/config.toml; give only "
                              "--max-steps", "--resume")
         return None
@@ -435,6 +438,37 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
     if max_axial_strain is not None:
         overrides.setdefault("protocol", {})["max_axial_strain"] = max_axial_strain
     return resolve_config(preset_name, config_file, overrides, sets)
+
+
+def _dem_sets(sets):
+    """The ``--set`` items that are the simulation's (not ``analysis.KEY=VALUE``)."""
+    from .config import ANALYSIS
+
+    return [item for item in sets if not str(item).strip().startswith(f"{ANALYSIS}.")]
+
+
+def _analysis_options(func):
+    """``--config`` and ``--set`` for the analysis' parameters (``[analysis]``), shared by
+    the commands that analyse a run (``analyse``, ``report``)."""
+    func = click.option("--set", "sets", multiple=True, metavar="analysis.KEY=VALUE",
+                        help="Set one analysis parameter (repeatable), e.g. --set "
+                             "analysis.px_per_diameter=16 on analyse, --set "
+                             "analysis.n_components=4 on report; applied after --config and "
+                             "the run's own RUN/config.toml (docs/pipeline.md lists "
+                             "them).")(func)
+    return click.option("--config", "config_file", type=click.Path(dir_okay=False),
+                        default=None,
+                        help="TOML file whose [analysis] table sets the analysis "
+                             "parameters.")(func)
+
+
+def _analysis(base, config_file, sets, stage=None, **options):
+    """The analysis parameters of a command: ``options`` maps each shorthand option to its
+    ``(key, value)``, None when not given."""
+    from .config import resolve_analysis
+
+    return resolve_analysis(base=base, config_file=config_file, options=options, sets=sets,
+                            stage=stage)
 
 
 def _under_mpi(ranks, engine, run_dir, resume):
@@ -491,6 +525,9 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
     run_dir = resume if resume is not None else out
     if run_dir is None:
         raise InputError("a run directory is needed", "-o")
+    if len(_dem_sets(sets)) != len(sets):
+        raise InputError("analysis parameters are set on analyse, report or run, not on "
+                         "simulate", "--set")
     config = _dem_config(resume is not None, preset_name, config_file, particles, seed,
                          max_axial_strain, sets, start_from)
     res = run_biaxial(config, run_dir, resume=resume is not None, max_steps=max_steps,
@@ -544,30 +581,41 @@ def export_cmd(sources, out, fmt):
                    "volumetric_strain, q, joined to the frames by step.")
 @click.option("--option", "format_options", multiple=True, metavar="KEY=VALUE",
               help="With --format: a reader option of the format (repeatable).")
-@click.option("--images/--no-images", default=True, show_default=True,
-              help="Also render each snapshot and recognise its loops from the image.")
-@click.option("--px-per-diameter", type=float, default=20.0, show_default=True,
-              help="Rendering scale of the images.")
-@click.option("--line-width", type=float, default=2.0, show_default=True,
-              help="Line width of the images in pixels.")
+@click.option("--images/--no-images", default=None,
+              help="Also render each snapshot and recognise its loops from the image "
+                   "(analysis.images; default: yes).")
+@click.option("--px-per-diameter", type=float, default=None,
+              help="Rendering scale of the images (analysis.px_per_diameter; default "
+                   f"{AnalysisConfig.px_per_diameter:g}).")
+@click.option("--line-width", type=float, default=None,
+              help="Line width of the images in pixels (analysis.line_width; default "
+                   f"{AnalysisConfig.line_width:g}).")
+@_analysis_options
 @_jobs_options
 @_progress_option
 def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
-            jobs, dask_address, progress):
+            config_file, sets, jobs, dask_address, progress):
     """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv), or of every
     frame of --format FMT INPUT... (writes OUT/indexes.csv; then mesoloop report OUT).
 
-    A rerun after an interruption redoes only the snapshots whose results are missing.
+    A rerun after an interruption redoes only the snapshots whose results are missing. The
+    parameters are the run's own (RUN/config.toml, [analysis]) with the options' changes;
+    what ran is recorded there.
     """
+    from .config import read_analysis
+
+    options = {"--images": ("images", images),
+               "--px-per-diameter": ("px_per_diameter", px_per_diameter),
+               "--line-width": ("line_width", line_width)}
     if fmt is not None:
         from .network.formats import parse_options
         from .series import analyse_series
 
         if out is None:
             raise InputError("--format needs -o OUT, the folder to write", "-o")
+        analysis = _analysis(None, config_file, sets, "analyse", **options)
         table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
-                               dask=dask_address, images=images, progress=progress,
-                               px_per_diameter=px_per_diameter, line_width=line_width,
+                               dask=dask_address, progress=progress, analysis=analysis,
                                **parse_options(fmt, format_options))
         click.echo(f"{table['snapshot'].nunique()} frames, methods "
                    f"{', '.join(dict.fromkeys(table['method']))}: wrote {out}/indexes.csv")
@@ -579,8 +627,8 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
     from .pipeline import analyse_run
 
     run = inputs[0]
-    table = analyse_run(run, images=images, px_per_diameter=px_per_diameter,
-                        line_width=line_width, progress=progress, jobs=jobs,
+    analysis = _analysis(read_analysis(run), config_file, sets, "analyse", **options)
+    table = analyse_run(run, analysis=analysis, progress=progress, jobs=jobs,
                         dask=dask_address)
     click.echo(f"{table['snapshot'].nunique()} snapshots, methods "
                f"{', '.join(dict.fromkeys(table['method']))}: wrote {run}/indexes.csv")
@@ -589,20 +637,37 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 @main.command()
 @click.argument("run", type=click.Path(file_okay=False))
 @click.option("--method", default=None,
-              help="Indexes of this method in the statistics and figures "
-                   "(default: image, else graph_junctions).")
-@click.option("--max-axial-strain", type=float, default=0.02, show_default=True,
-              help="Statistics on rows up to this axial strain (the hardening stage).")
-@click.option("--components", type=int, default=3, show_default=True)
+              help="Indexes of this method in the statistics and figures (analysis.method; "
+                   "default: image, else graph_junctions).")
+@click.option("--max-axial-strain", type=float, default=None,
+              help="Statistics on rows up to this axial strain, the hardening stage "
+                   f"(analysis.max_axial_strain; default {AnalysisConfig.max_axial_strain:g}).")
+@click.option("--components", type=int, default=None,
+              help="Principal components kept (analysis.n_components; default "
+                   f"{AnalysisConfig.n_components}).")
 @click.option("--no-stats", is_flag=True, help="Only draw the report from existing files.")
-def report(run, method, max_axial_strain, components, no_stats):
-    """Statistics (RUN/stats/) and the HTML report (RUN/report.html) of RUN."""
+@_analysis_options
+def report(run, method, max_axial_strain, components, no_stats, config_file, sets):
+    """Statistics (RUN/stats/) and the HTML report (RUN/report.html) of RUN.
+
+    The parameters are the run's own (RUN/config.toml, [analysis]) with the options'
+    changes; what ran is recorded there.
+    """
+    from .config import read_analysis
     from .pipeline import run_statistics
     from .report import write_report
 
+    analysis = _analysis(read_analysis(run), config_file, sets, "stats",
+                         **{"--method": ("method", method),
+                            "--max-axial-strain": ("max_axial_strain", max_axial_strain),
+                            "--components": ("n_components", components)})
+    if no_stats and (max_axial_strain is not None or components is not None or sets
+                     or config_file is not None):
+        raise InputError("draws the report from the existing statistics; give only "
+                         "--method with it", "--no-stats")
+    method = None if analysis.method == "auto" else analysis.method
     if not no_stats:
-        res = run_statistics(run, method=method, max_axial_strain=max_axial_strain,
-                             n_components=components)
+        res = run_statistics(run, analysis=analysis)
         p = res.pca
         click.echo(f"statistics on {res.table.n_rows} rows, {p.n_components} components "
                    f"({p.cumulative_pct[p.n_components - 1]:.2f} % of the variance): "
@@ -615,10 +680,12 @@ def report(run, method, max_axial_strain, components, no_stats):
 @_dem_options
 @click.option("--resume", is_flag=True,
               help="Carry on with the simulation in OUT from its checkpoint, then analyse.")
-@click.option("--images/--no-images", default=True, show_default=True,
-              help="Also recognise the loops from rendered images (the paper's technique).")
+@click.option("--images/--no-images", default=None,
+              help="Also recognise the loops from rendered images, the paper's technique "
+                   "(analysis.images; default: yes).")
 @click.option("--method", default=None,
-              help="Indexes used by the statistics (default: image, else graph_junctions).")
+              help="Indexes used by the statistics (analysis.method; default: image, else "
+                   "graph_junctions).")
 @click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
               help="Run directory (new or empty, or the run to resume).")
 @_jobs_options
@@ -626,13 +693,17 @@ def report(run, method, max_axial_strain, components, no_stats):
 def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
             start_from, max_steps, resume, images, method, out, jobs, dask_address, progress):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
+    from .config import read_analysis
     from .pipeline import run_study
 
     _under_mpi(ranks, engine, out, resume)
     config = _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain,
                          sets, start_from)
-    res = run_study(config, out, resume=resume, images=images, method=method,
-                    progress=progress, engine=engine, jobs=jobs, dask=dask_address,
+    # judged before the simulation starts: a bad value costs no run
+    analysis = _analysis(read_analysis(out) if resume else None, config_file, sets,
+                         **{"--images": ("images", images), "--method": ("method", method)})
+    res = run_study(config, out, resume=resume, analysis=analysis, progress=progress,
+                    engine=engine, jobs=jobs, dask=dask_address,
                     start_from=start_from, max_steps=max_steps, echo=click.echo)
     sim = res.simulation
     if sim.status == "interrupted":

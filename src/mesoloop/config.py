@@ -1,4 +1,5 @@
-"""Parameter sets of the DEM biaxial test: frozen dataclasses, presets, TOML load and save.
+"""Parameter sets of the DEM biaxial test and of its analysis: frozen dataclasses, presets,
+TOML load and save.
 
 Every number of the paper's Section 3.1 is a field here with the paper's value as its
 default; the values the paper leaves out carry our documented defaults (see the project's
@@ -10,12 +11,22 @@ A configuration is a :class:`DEMConfig` made of seven sections, each a frozen da
 The TOML file has one table per section with the field names as keys; a file may give only
 some keys, the rest coming from a preset.
 
+The analysis of a run (rendering scale, line width, minimum loop area, the measures, the
+statistics' limits, ...) is an :class:`AnalysisConfig`, declared the same way and read from
+the ``[analysis]`` table of the same TOML file (:func:`load_analysis`,
+:func:`resolve_analysis`); :func:`read_analysis` gives the parameters a run directory was
+analysed with, and :func:`save_analysis` writes them into its ``config.toml``. The default
+of every analysis parameter is the class attribute, e.g. ``AnalysisConfig.px_per_diameter``.
+
 Examples
 --------
 >>> from mesoloop.config import preset, replace_values
 >>> cfg = replace_values(preset("demo"), {"sample": {"n_particles": 300}})
 >>> cfg.sample.n_particles
 300
+>>> from mesoloop.config import resolve_analysis
+>>> resolve_analysis(sets=["analysis.px_per_diameter=16"]).px_per_diameter
+16.0
 """
 
 import dataclasses
@@ -25,6 +36,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import rundir
 from ._io import write_bytes
 from .errors import InputError
 
@@ -38,6 +50,9 @@ __all__ = [
     "ProtocolConfig",
     "RecordsConfig",
     "DEMConfig",
+    "AnalysisConfig",
+    "ANALYSIS",
+    "MEASURES",
     "PRESETS",
     "SECTIONS",
     "preset",
@@ -52,6 +67,13 @@ __all__ = [
     "to_toml",
     "to_dict",
     "parameter_table",
+    "replace_analysis",
+    "analysis_with",
+    "load_analysis",
+    "read_analysis",
+    "resolve_analysis",
+    "save_analysis",
+    "analysis_toml",
 ]
 
 
@@ -74,6 +96,10 @@ class Spec:
         off, e.g. ``servo.integral_steps = 0``).
     why : str, optional
         Why the bounds are what they are, added to the message of a refused value.
+    stage : str, optional
+        For an analysis parameter, the command stage that uses it: ``"analyse"`` (the
+        loops and indexes of the snapshots) or ``"stats"`` (the statistics and the
+        report).
     """
 
     doc: str
@@ -85,6 +111,7 @@ class Spec:
     choices: tuple = None
     off: float = None
     why: str = ""
+    stage: str = ""
 
     def bounds_text(self):
         """The allowed range in words, e.g. ``"in (0, 0.8]"`` or ``"at least 10"``."""
@@ -111,7 +138,24 @@ def _num(x):
 
 
 def param(default, doc, unit="", **bounds):
-    """A dataclass field with its :class:`Spec` in the metadata."""
+    """A dataclass field with its :class:`Spec` in the metadata.
+
+    Parameters
+    ----------
+    default : int, float, str, bool or tuple
+        The parameter's default value, stated here once.
+    doc : str
+        What the parameter is (:attr:`Spec.doc`).
+    unit : str, optional
+        Its unit ("" when dimensionless).
+    **bounds
+        The other fields of :class:`Spec` (``ge``, ``gt``, ``le``, ``lt``, ``choices``,
+        ``off``, ``why``, ``stage``).
+
+    Returns
+    -------
+    dataclasses.Field
+    """
     return field(default=default, metadata={"spec": Spec(doc, unit, **bounds)})
 
 
@@ -328,6 +372,56 @@ class DEMConfig:
     records: RecordsConfig = field(default_factory=RecordsConfig)
 
 
+#: The measures of a network that ``analysis.measures`` may name. A new measure is one more
+#: name here (and its code in the pipeline).
+MEASURES = ("loops",)
+
+#: The name of the analysis' table in a TOML file (``[analysis]``) and of its section in
+#: ``--set analysis.KEY=VALUE``.
+ANALYSIS = "analysis"
+
+
+@_document
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """The analysis of a run: its measures, the contact-network images, the statistics.
+
+    Read from the ``[analysis]`` table of a TOML file (``RUN/config.toml`` records what a
+    run was analysed with). Each parameter belongs to a stage: ``analyse`` (the loops and
+    indexes of the snapshots: ``mesoloop analyse``) or ``stats`` (the statistics and the
+    report: ``mesoloop report``); ``mesoloop run`` does both. A class attribute is the
+    parameter's default (``AnalysisConfig.px_per_diameter`` is 20.0).
+    """
+
+    measures: tuple = param(("loops",), "The measures of each snapshot written to "
+                            "indexes.csv, 'loops' among them (the loop indexes by every "
+                            "method).", choices=MEASURES, stage="analyse")
+    images: bool = param(True, "Also render each snapshot's contact network and recognise "
+                         "its loops from the image (the methods image and image_bends).",
+                         stage="analyse")
+    px_per_diameter: float = param(20.0, "Rendering scale of the images: pixels per mean "
+                                   "particle diameter.", "px", gt=0, stage="analyse")
+    line_width: float = param(2.0, "Line width of the images.", "px", gt=0, stage="analyse")
+    min_area: int = param(8, "Loop interiors of an image under this many pixels are noise "
+                          "specks, not loops.", "px", ge=1, stage="analyse")
+    probe: int = param(2, "The probe distance d of the Q-Y corner detection.", "px", ge=1,
+                       stage="analyse")
+    method: str = param("auto", "Which method's indexes the statistics and the report use "
+                        "('auto': image where the run has it, else graph_junctions).",
+                        choices=("auto",) + rundir.METHODS, stage="stats")
+    max_axial_strain: float = param(0.02, "The statistics use the rows up to this axial "
+                                    "strain (the paper's hardening stage: 0.02).", gt=0,
+                                    stage="stats")
+    n_components: int = param(3, "Principal components kept (the paper keeps 3).", ge=1,
+                              stage="stats")
+    strain_percent: bool = param(True, "Regress strains in percent, as the paper's eqs. "
+                                 "13-14 do.", stage="stats")
+    varimax_max_iter: int = param(25, "Most varimax sweeps (SPSS's 25).", ge=1,
+                                  stage="stats")
+    varimax_tol: float = param(1e-5, "Varimax convergence tolerance on the criterion "
+                               "(SPSS's 1e-5).", gt=0, stage="stats")
+
+
 #: The sections of a :class:`DEMConfig` by name, in the order of the TOML file.
 SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(DEMConfig)}
 
@@ -355,17 +449,28 @@ def to_dict(config):
 def spec_of(name):
     """The :class:`Spec` and type of the parameter ``"section.key"``.
 
+    Parameters
+    ----------
+    name : str
+        ``"section.key"``, a section of :data:`SECTIONS` or ``"analysis"``.
+
     Returns
     -------
     spec : Spec
     kind : type
-        ``int``, ``float`` or ``str`` (from the field's annotation).
+        ``int``, ``float``, ``str``, ``bool`` or ``tuple`` (of str; from the field's
+        annotation).
+
+    Raises
+    ------
+    InputError
+        An unknown section or key.
     """
     section, _, key = name.partition(".")
-    cls = SECTIONS.get(section)
+    cls = AnalysisConfig if section == ANALYSIS else SECTIONS.get(section)
     if cls is None:
-        raise InputError(f"unknown section [{section}] (known: {', '.join(SECTIONS)})",
-                         name)
+        raise InputError(f"unknown section [{section}] (known: "
+                         f"{', '.join([*SECTIONS, ANALYSIS])})", name)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     if key not in fields:
         raise InputError(f"unknown key '{key}' in [{section}] (known: {', '.join(fields)})",
@@ -389,6 +494,18 @@ def _coerce(value, kind, name, source):
         if not isinstance(value, str):
             raise InputError(f"{name} must be a string, got {value!r}", source)
         return value
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise InputError(f"{name} must be true or false, got {value!r}", source)
+        return value
+    if kind is tuple:
+        # a list of names; on the command line also "a,b" (plain text)
+        if isinstance(value, str):
+            value = [v.strip() for v in value.split(",") if v.strip()]
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str)
+                                                           for v in value):
+            raise InputError(f"{name} must be a list of names, got {value!r}", source)
+        return tuple(value)
     raise TypeError(kind)  # a field type this module does not know: a bug here
 
 
@@ -409,6 +526,15 @@ def check_value(name, value, source="config"):
     """
     spec, kind = spec_of(name)
     value = _coerce(value, kind, name, source)
+    if kind is tuple:
+        bad = [v for v in value if v not in spec.choices]
+        if bad or not value or len(set(value)) != len(value):
+            raise InputError(f"{name} must be distinct names among "
+                             + ", ".join(repr(c) for c in spec.choices)
+                             + f", got {list(value)!r}", source)
+        return value
+    if kind is bool:
+        return value
     if spec.choices is not None:
         if value not in spec.choices:
             raise InputError(f"{name} must be " + " or ".join(repr(c) for c in spec.choices)
@@ -454,8 +580,8 @@ def replace_values(config, values, source="config"):
         raise InputError("expected a table of sections", source)
     sections = {}
     for name, table in values.items():
-        if name == "preset":
-            continue
+        if name in ("preset", ANALYSIS):
+            continue  # the analysis' table is read by load_analysis
         if name not in SECTIONS:
             raise InputError(
                 f"unknown section [{name}] (known: {', '.join(SECTIONS)})", source
@@ -574,23 +700,45 @@ def resolve_config(preset_name=None, config_file=None, overrides=None, sets=()):
     return config
 
 
-def parameter_table():
+def parameter_table(which="dem"):
     """Every parameter as a Markdown table (section.key, type, unit, allowed, default, meaning).
 
-    docs/dem.md holds this table; a test checks that it is current.
+    docs/dem.md holds the table of the DEM parameters and docs/pipeline.md that of the
+    analysis; a test checks that they are current.
+
+    Parameters
+    ----------
+    which : {"dem", "analysis"}
+        The parameters of :class:`DEMConfig` (defaults of the ``paper`` preset) or of
+        :class:`AnalysisConfig`.
+
+    Returns
+    -------
+    str
+        The table, one row per parameter, ending with a newline.
     """
-    rows = ["| parameter | type | unit | allowed | default (paper) | meaning |",
-            "| --- | --- | --- | --- | --- | --- |"]
-    paper = preset("paper")
-    for section, cls in SECTIONS.items():
+    rows = [f"| parameter | type | unit | allowed | default{' (paper)' if which == 'dem' else ''}"
+            " | meaning |", "| --- | --- | --- | --- | --- | --- |"]
+    if which == "dem":
+        paper = preset("paper")
+        sections = {name: (cls, getattr(paper, name)) for name, cls in SECTIONS.items()}
+    elif which == ANALYSIS:
+        sections = {ANALYSIS: (AnalysisConfig, AnalysisConfig())}
+    else:
+        raise ValueError(f"which must be 'dem' or 'analysis', not {which!r}")
+    for section, (cls, values) in sections.items():
         hints = typing.get_type_hints(cls)
         for f in dataclasses.fields(cls):
             s = f.metadata["spec"]
             allowed = (" or ".join(f"`{c}`" for c in s.choices) if s.choices
                        else s.bounds_text() or "any")
+            if hints[f.name] is tuple:
+                allowed = "names among " + ", ".join(f"`{c}`" for c in s.choices)
+            elif hints[f.name] is bool:
+                allowed = "`true` or `false`"
             if s.off is not None:
                 allowed = f"{_num(s.off)} (off) or {allowed}"
-            value = getattr(getattr(paper, section), f.name)
+            value = getattr(values, f.name)
             rows.append(f"| `{section}.{f.name}` | {hints[f.name].__name__} | {s.unit} | "
                         f"{allowed} | `{_toml_value(value)}` | {s.doc} |")
     return "\n".join(rows) + "\n"
@@ -618,20 +766,25 @@ def load_config(path, base=None):
         If the file is missing, not TOML, or has an unknown or bad value.
     """
     path = Path(path)
-    try:
-        text = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read the file ({exc.strerror})", path) from None
-    try:
-        values = tomllib.loads(text.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not a valid TOML file ({exc})", path) from None
+    values = _read_toml(path)
     if base is None:
         name = values.get("preset", "paper")
         if not isinstance(name, str) or name not in PRESETS:
             raise InputError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})", path)
         base = preset(name)
     return replace_values(base, values, source=str(path))
+
+
+def _read_toml(path):
+    """The tables of a TOML file, or an :class:`InputError` naming it."""
+    try:
+        text = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read the file ({exc.strerror})", path) from None
+    try:
+        return tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a valid TOML file ({exc})", path) from None
 
 
 def _toml_value(value):
@@ -648,6 +801,8 @@ def _toml_value(value):
     if isinstance(value, str):
         escaped = value.replace("\\", "\\\\").replace('"', '\\"')
         return f'"{escaped}"'
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
@@ -674,3 +829,229 @@ def to_toml(config, header=None):
 def save_config(config, path, header=None):
     """Write ``config`` to ``path`` as TOML, atomically; :func:`load_config` reads it back."""
     write_bytes(path, to_toml(config, header).encode("utf-8"))
+
+
+# -- the analysis -----------------------------------------------------------------------
+
+def _validate_analysis(analysis, source):
+    for f in dataclasses.fields(AnalysisConfig):
+        check_value(f"{ANALYSIS}.{f.name}", getattr(analysis, f.name), source)
+    if "loops" not in analysis.measures:
+        raise InputError(f"{ANALYSIS}.measures must include 'loops' (the rows of indexes.csv "
+                         f"are its methods), got {list(analysis.measures)!r}", source)
+    return analysis
+
+
+def replace_analysis(analysis, values, source="config"):
+    """A copy of ``analysis`` with ``values`` (``{key: value}``, the ``[analysis]`` table)
+    replaced.
+
+    Parameters
+    ----------
+    analysis : AnalysisConfig
+    values : dict
+        Keys of :class:`AnalysisConfig`; unknown keys and values of the wrong type or out
+        of range raise :class:`InputError`.
+    source : str
+        Named in error messages (a file name, an option such as ``--px-per-diameter``).
+
+    Returns
+    -------
+    AnalysisConfig
+        Validated: every value against its spec.
+    """
+    if not isinstance(values, dict):
+        raise InputError(f"[{ANALYSIS}] must be a table", source)
+    known = [f.name for f in dataclasses.fields(AnalysisConfig)]
+    changes = {}
+    for key, value in values.items():
+        if key not in known:
+            raise InputError(f"unknown key '{key}' in [{ANALYSIS}] (known: "
+                             f"{', '.join(known)})", source)
+        changes[key] = check_value(f"{ANALYSIS}.{key}", value, source)
+    return _validate_analysis(dataclasses.replace(analysis, **changes), source)
+
+
+def analysis_with(analysis=None, **values):
+    """``analysis`` with the keyword arguments that are given (not None) replaced.
+
+    What a function with both an ``analysis=`` and single parameters (``px_per_diameter=``)
+    does; each value is judged on its own, so that an error names its argument.
+
+    Parameters
+    ----------
+    analysis : AnalysisConfig, optional
+        Default: the defaults.
+    **values
+        Keys of :class:`AnalysisConfig`; None stands for an argument not given.
+
+    Returns
+    -------
+    AnalysisConfig
+    """
+    analysis = AnalysisConfig() if analysis is None else analysis
+    for key, value in values.items():
+        if value is not None:
+            analysis = replace_analysis(analysis, {key: value}, source=f"{key}=")
+    return analysis
+
+
+def load_analysis(path, base=None):
+    """The ``[analysis]`` table of a TOML file as an :class:`AnalysisConfig`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file (a parameter file, or a run's ``config.toml``). Its other tables are the
+        simulation's and are not read here; without an ``[analysis]`` table the result is
+        ``base``.
+    base : AnalysisConfig, optional
+        The parameters the file's values replace (default: the defaults).
+
+    Returns
+    -------
+    AnalysisConfig
+
+    Raises
+    ------
+    InputError
+        If the file is missing, not TOML, or its ``[analysis]`` has an unknown or bad value.
+    """
+    path = Path(path)
+    table = _read_toml(path).get(ANALYSIS, {})
+    return replace_analysis(base or AnalysisConfig(), table, source=str(path))
+
+
+def read_analysis(run_dir):
+    """The parameters a run directory was analysed with (its ``config.toml``'s ``[analysis]``).
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        A run directory.
+
+    Returns
+    -------
+    AnalysisConfig
+        The defaults where the run has no ``config.toml`` or no ``[analysis]`` in it (a
+        run not analysed yet).
+    """
+    path = Path(run_dir) / rundir.CONFIG
+    return load_analysis(path) if path.is_file() else AnalysisConfig()
+
+
+def resolve_analysis(base=None, config_file=None, options=None, sets=(), stage=None):
+    """The analysis parameters from a base, a TOML file, options and ``--set`` items, merged
+    in that order.
+
+    What ``analyse``, ``report`` and ``run`` do with their options; a command of many runs
+    does the same.
+
+    Parameters
+    ----------
+    base : AnalysisConfig, optional
+        Where to start (a run's :func:`read_analysis`); default the defaults.
+    config_file : path, optional
+        A TOML file whose ``[analysis]`` table applies next.
+    options : dict, optional
+        ``{option: (key, value)}``: shorthand options of a command (``"--px-per-diameter":
+        ("px_per_diameter", 16.0)``), each judged on its own so that an error names the
+        option; a value of None is an option not given.
+    sets : sequence of str
+        ``section.key=value`` items (:func:`parse_set`), applied last. Items of other
+        sections are left to :func:`resolve_config` unless ``stage`` is given.
+    stage : {"analyse", "stats"}, optional
+        The one stage the caller runs: items of other sections, and analysis parameters of
+        the other stage, are refused (they would be recorded without being used).
+
+    Returns
+    -------
+    AnalysisConfig
+
+    Raises
+    ------
+    InputError
+        A bad value (naming the file, option or ``--set``), a parameter given both by an
+        option and by ``--set``, or one of another stage.
+    """
+    analysis = base or AnalysisConfig()
+    if config_file:
+        analysis = load_analysis(config_file, base=analysis)
+    given = {opt: kv for opt, kv in (options or {}).items() if kv[1] is not None}
+    values = parse_set(sets)
+    if stage is not None:
+        others = [f"{s}.{k}" for s, table in values.items() if s != ANALYSIS for k in table]
+        if others:
+            raise InputError(f"{others[0]} is a simulation parameter; this command sets "
+                             f"only {ANALYSIS}.KEY=VALUE", "--set")
+    table = values.get(ANALYSIS, {})
+    keys = [key for key, _ in given.values()] + list(table)
+    if stage is not None:
+        for key in keys:
+            spec = spec_of(f"{ANALYSIS}.{key}")[0]
+            if spec.stage != stage:
+                where = "mesoloop analyse" if spec.stage == "analyse" else "mesoloop report"
+                raise InputError(f"{ANALYSIS}.{key} is a parameter of the {spec.stage} stage "
+                                 f"({where} or mesoloop run), not of this command", "--set")
+    for opt, (key, value) in given.items():
+        if key in table:
+            raise InputError(f"{ANALYSIS}.{key} is also given with --set; give one of them",
+                             opt)
+        analysis = replace_analysis(analysis, {key: value}, source=opt)
+    if table:
+        analysis = replace_analysis(analysis, table, source="--set")
+    return analysis
+
+
+def analysis_toml(analysis):
+    """The ``[analysis]`` table as TOML text (floats exact).
+
+    Parameters
+    ----------
+    analysis : AnalysisConfig
+
+    Returns
+    -------
+    str
+        ``[analysis]`` and one ``key = value`` line per parameter, ending with a newline.
+    """
+    lines = [f"[{ANALYSIS}]"] + [f"{f.name} = {_toml_value(getattr(analysis, f.name))}"
+                                 for f in dataclasses.fields(AnalysisConfig)]
+    return "\n".join(lines) + "\n"
+
+
+def save_analysis(analysis, run_dir):
+    """Record ``analysis`` in the run's ``config.toml`` (its ``[analysis]`` table), atomically.
+
+    The simulation's tables and the file's comments are kept as they are; an earlier
+    ``[analysis]`` is replaced. A folder without ``config.toml`` (snapshots made by hand)
+    gets one holding the ``[analysis]`` table alone.
+
+    Parameters
+    ----------
+    analysis : AnalysisConfig
+    run_dir : str or os.PathLike
+        A run directory.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(run_dir) / rundir.CONFIG
+    if path.is_file():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        keep, inside = [], False
+        for line in lines:
+            head = line.strip()
+            if head.startswith("[") and not head.startswith("[["):
+                inside = head == f"[{ANALYSIS}]"
+            if not inside:
+                keep.append(line)
+        while keep and not keep[-1].strip():
+            keep.pop()
+        text = "\n".join(keep) + "\n\n" if keep else ""
+    else:
+        text = "# mesoloop analyse: the parameters this folder was analysed with\n\n"
+    write_bytes(path, (text + analysis_toml(analysis)).encode("utf-8"))
+    return path

@@ -31,6 +31,11 @@ Snapshots are analysed in ``jobs`` processes on this machine, or as tasks of a
 then be on a file system that the workers share). The outputs are the same bytes whatever
 the parallelism, and a rerun after a kill redoes only the snapshots whose results are
 missing.
+
+The parameters of the analysis are an :class:`mesoloop.config.AnalysisConfig`: a run is
+analysed with those of its ``config.toml`` (``[analysis]``; the defaults where it has none),
+a function's keyword arguments replace single ones, and what ran is recorded in
+``config.toml`` again.
 """
 
 import json
@@ -46,6 +51,7 @@ from ._csv import write_columns
 from ._io import provenance, write_csv, write_json
 from ._parallel import default_jobs
 from ._progress import progress_bar, progress_write
+from .config import AnalysisConfig, analysis_with, read_analysis, save_analysis
 from .errors import InputError
 from .indexes import index_columns, loop_indexes
 
@@ -63,8 +69,10 @@ STRAIN_SLACK = 1e-4
 _MACRO = rundir.MACRO_COLUMNS
 
 
-def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                     loops_dir=None, images_dir=None, scalars=()):
+def analyse_snapshot(path, *, images=AnalysisConfig.images,
+                     px_per_diameter=AnalysisConfig.px_per_diameter,
+                     line_width=AnalysisConfig.line_width, min_area=AnalysisConfig.min_area,
+                     probe=AnalysisConfig.probe, loops_dir=None, images_dir=None, scalars=()):
     """Loops and indexes of one snapshot, by every method.
 
     Parameters
@@ -75,6 +83,9 @@ def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
         Also render the contact network and recognise its loops from the image.
     px_per_diameter, line_width : float
         Rendering scale (pixels per mean diameter) and line width (pixels).
+    min_area, probe : int
+        Smallest loop interior (pixels) and Q-Y probe distance (pixels) of the image
+        technique (:func:`mesoloop.image.recognize`).
     loops_dir, images_dir : path, optional
         Where to write the loop tables and the image (nothing is written when None).
     scalars : sequence of str
@@ -92,15 +103,29 @@ def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
     path = Path(path)
     return analyse_network(read_snapshot(path), path.stem, images=images,
                            px_per_diameter=px_per_diameter, line_width=line_width,
-                           loops_dir=loops_dir, images_dir=images_dir, scalars=scalars)
+                           min_area=min_area, probe=probe, loops_dir=loops_dir,
+                           images_dir=images_dir, scalars=scalars)
 
 
-def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                    loops_dir=None, images_dir=None, scalars=()):
-    """Loops and indexes of one network by every method (see :func:`analyse_snapshot`).
+def analyse_network(net, stem, *, images=AnalysisConfig.images,
+                    px_per_diameter=AnalysisConfig.px_per_diameter,
+                    line_width=AnalysisConfig.line_width, min_area=AnalysisConfig.min_area,
+                    probe=AnalysisConfig.probe, loops_dir=None, images_dir=None, scalars=()):
+    """Loops and indexes of one network by every method.
 
-    ``stem`` names the rows (column ``snapshot``) and the files written; the macro and
-    other scalars come from ``net.meta``.
+    Parameters
+    ----------
+    net : mesoloop.network.ContactNetwork
+        The network; its macro and other scalars come from ``net.meta``.
+    stem : str
+        Names the rows (column ``snapshot``) and the files written.
+    images, px_per_diameter, line_width, min_area, probe, loops_dir, images_dir, scalars
+        As for :func:`analyse_snapshot`.
+
+    Returns
+    -------
+    list of dict
+        One row per method, as :func:`analyse_snapshot` returns.
     """
     from .network import euler_check, find_loops, render_network
 
@@ -139,7 +164,8 @@ def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=
                               "junction_sides": np.zeros(0, np.int64),
                               "sides": np.zeros(0, np.int64)})
         else:
-            t = recognize(rend.image, bends=True, px_per_m=rend.px_per_m).table
+            t = recognize(rend.image, bends=True, px_per_m=rend.px_per_m,
+                          min_area=min_area, probe=probe).table
         keep = ~t["border"].to_numpy()
         area = t["area"].to_numpy(dtype=float)
         for method, col in ((rundir.IMAGE, "junction_sides"), (rundir.IMAGE_BENDS, "sides")):
@@ -209,6 +235,7 @@ def _analyse_task(run, path, params):
         rows = analyse_snapshot(path, images=params["images"],
                                 px_per_diameter=params["px_per_diameter"],
                                 line_width=params["line_width"],
+                                min_area=params["min_area"], probe=params["probe"],
                                 loops_dir=run / rundir.LOOPS_DIR,
                                 images_dir=run / rundir.IMAGES_DIR if params["images"]
                                 else None, scalars=params.get("scalars", ()))
@@ -251,17 +278,26 @@ def _run_tasks(work, jobs, dask, progress):
         bar.close()
 
 
-def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                progress=False, jobs=None, dask=None, scalars=(), provenance_extra=None):
+def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
+                line_width=None, progress=False, jobs=None, dask=None, scalars=(),
+                provenance_extra=None):
     """Analyse every snapshot of a run and write ``RUN/indexes.csv``.
+
+    The parameters used are recorded in ``RUN/config.toml`` (its ``[analysis]`` table).
 
     Parameters
     ----------
     run_dir : path
-    images : bool
-        Also render each snapshot and recognise its loops from the image.
-    px_per_diameter, line_width : float
-        Rendering scale and line width of the images.
+    analysis : mesoloop.config.AnalysisConfig, optional
+        The parameters (default: the run's own, :func:`mesoloop.config.read_analysis`);
+        this stage uses ``images``, ``px_per_diameter``, ``line_width``, ``min_area``,
+        ``probe`` and ``measures``.
+    images : bool, optional
+        Replaces ``analysis.images``: also render each snapshot and recognise its loops
+        from the image.
+    px_per_diameter, line_width : float, optional
+        Replace ``analysis.px_per_diameter`` and ``analysis.line_width``: rendering scale
+        (pixels per mean diameter) and line width (pixels) of the images.
     progress : bool
         A progress bar on stderr.
     jobs : int, optional
@@ -291,8 +327,12 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
-    params = {"images": bool(images), "px_per_diameter": float(px_per_diameter),
-              "line_width": float(line_width)}
+    analysis = analysis_with(read_analysis(run) if analysis is None else analysis,
+                             images=images, px_per_diameter=px_per_diameter,
+                             line_width=line_width)
+    params = {"images": analysis.images, "px_per_diameter": analysis.px_per_diameter,
+              "line_width": analysis.line_width, "min_area": analysis.min_area,
+              "probe": analysis.probe, "measures": list(analysis.measures)}
     if scalars:
         params["scalars"] = list(scalars)
     with rundir.RunLock(run, "analyse"):
@@ -324,26 +364,43 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
             # nothing here
             "wall_time_s": round(time.perf_counter() - t_start, 3),
             "n_analysed": len(paths) - n_cached, "jobs": 0 if dask is not None else jobs,
-            **provenance(run=str(run), images=images, px_per_diameter=px_per_diameter,
-                         line_width=line_width, **(provenance_extra or {}))})
+            **provenance(run=str(run), **{k: v for k, v in params.items() if k != "scalars"},
+                         **(provenance_extra or {}))})
+        save_analysis(analysis, run)
     return table
 
 
-def run_statistics(run_dir, *, method=None, max_axial_strain=0.02, n_components=3,
-                   strain_percent=True):
+def run_statistics(run_dir, *, analysis=None, method=None, max_axial_strain=None,
+                   n_components=None, strain_percent=None):
     """The paper's Section 4 on a run's ``indexes.csv``; writes ``RUN/stats/``.
+
+    The parameters used are recorded in ``RUN/config.toml`` (its ``[analysis]`` table).
 
     Parameters
     ----------
+    run_dir : path
+    analysis : mesoloop.config.AnalysisConfig, optional
+        The parameters (default: the run's own, :func:`mesoloop.config.read_analysis`);
+        this stage uses ``method``, ``max_axial_strain``, ``n_components``,
+        ``strain_percent``, ``varimax_max_iter`` and ``varimax_tol``.
     method : str, optional
-        Which method's rows (default ``image`` when present, else ``graph_junctions``).
-    max_axial_strain : float
-        Rows up to this axial strain (the paper's hardening stage, 2 %), with
-        :data:`STRAIN_SLACK` for the overshoot of the snapshot steps.
-    n_components : int
-        Components kept (the paper keeps 3).
-    strain_percent : bool
-        Regress strains in percent, as the paper's eqs. 13-14.
+        Replaces ``analysis.method``: which method's rows (``"auto"``:
+        :func:`mesoloop.rundir.default_method`, ``image`` when present, else
+        ``graph_junctions``).
+    max_axial_strain : float, optional
+        Replaces ``analysis.max_axial_strain``: rows up to this axial strain (the paper's
+        hardening stage, 2 %), with :data:`STRAIN_SLACK` for the overshoot of the
+        snapshot steps.
+    n_components : int, optional
+        Replaces ``analysis.n_components``: components kept (the paper keeps 3).
+    strain_percent : bool, optional
+        Replaces ``analysis.strain_percent``: regress strains in percent, as the paper's
+        eqs. 13-14.
+
+    Returns
+    -------
+    mesoloop.stats.Analysis
+        The statistics (also written).
     """
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
@@ -353,19 +410,26 @@ def run_statistics(run_dir, *, method=None, max_axial_strain=0.02, n_components=
         raise InputError(f"has no {rundir.INDEXES}; analyse the run first (mesoloop analyse "
                          f"{run})", run)
     with rundir.RunLock(run, "stats"):
-        if method is None:
+        analysis = analysis_with(read_analysis(run) if analysis is None else analysis,
+                                 method=method, max_axial_strain=max_axial_strain,
+                                 n_components=n_components, strain_percent=strain_percent)
+        method = analysis.method
+        if method == "auto":
             from ._tables import read_table
 
-            present = set(read_table(table_path, required=("method",), numeric=(),
-                                     what="table of indexes")["method"])
-            method = rundir.IMAGE if rundir.IMAGE in present else rundir.GRAPH_JUNCTIONS
+            method = rundir.default_method(read_table(
+                table_path, required=("method",), numeric=(), what="table of indexes")["method"])
         data = select_rows(read_index_table(table_path, method=method),
-                           max_axial_strain=max_axial_strain + STRAIN_SLACK)
-        result = analyse_table(data, n_components=n_components,
-                               strain_scale=100.0 if strain_percent else 1.0)
+                           max_axial_strain=analysis.max_axial_strain + STRAIN_SLACK)
+        result = analyse_table(data, n_components=analysis.n_components,
+                               strain_scale=100.0 if analysis.strain_percent else 1.0,
+                               max_iter=analysis.varimax_max_iter, tol=analysis.varimax_tol)
         write_analysis(result, run / rundir.STATS_DIR, table=str(table_path), method=method,
-                       max_axial_strain=max_axial_strain, components=n_components,
-                       strain_percent=strain_percent)
+                       max_axial_strain=analysis.max_axial_strain,
+                       components=analysis.n_components,
+                       strain_percent=analysis.strain_percent,
+                       max_iter=analysis.varimax_max_iter, tol=analysis.varimax_tol)
+        save_analysis(analysis, run)
     return result
 
 
@@ -390,8 +454,8 @@ class StudyResult:
     report: Path = None
 
 
-def run_study(config=None, run_dir=None, *, resume=False, images=True, method=None,
-              progress=False, engine=None, jobs=None, dask=None, start_from=None,
+def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=None,
+              method=None, progress=False, engine=None, jobs=None, dask=None, start_from=None,
               max_steps=None, engine_options=None, echo=None):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
 
@@ -404,12 +468,17 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
         Parameters of a new run (see :func:`mesoloop.config.resolve_config`); not with
         ``resume``.
     run_dir : path
+    analysis : mesoloop.config.AnalysisConfig, optional
+        Parameters of the analysis, the statistics and the report (default: the run's
+        own, else the defaults).
     resume : bool
         Carry on with the simulation from its checkpoint, then analyse.
-    images : bool
-        Also recognise the loops from rendered images (the paper's technique).
+    images : bool, optional
+        Replaces ``analysis.images``: also recognise the loops from rendered images (the
+        paper's technique).
     method : str, optional
-        Indexes used by the statistics (default ``image``, else ``graph_junctions``).
+        Replaces ``analysis.method``: indexes used by the statistics and the report
+        (default ``image``, else ``graph_junctions``).
     progress : bool
     engine : {"builtin", "lammps"}, optional
         Default: the built-in one for a new run, the checkpoint's for a resumed one.
@@ -448,13 +517,17 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
         return out  # an MPI rank other than 0: rank 0 does the rest
     echo(f"simulation {sim.status}: {sim.steps} steps, {sim.wall_time:.1f} s")
     with rundir.RunLock(run, "run"):
-        out.indexes = analyse_run(run, images=images, progress=progress, jobs=jobs, dask=dask)
+        analysis = analysis_with(read_analysis(run) if analysis is None else analysis,
+                                 images=images, method=method)
+        out.indexes = analyse_run(run, analysis=analysis, progress=progress, jobs=jobs,
+                                  dask=dask)
         echo(f"loops of {out.indexes['snapshot'].nunique()} snapshots: wrote "
              f"{run / rundir.INDEXES}")
-        out.statistics = run_statistics(run, method=method)
+        out.statistics = run_statistics(run, analysis=analysis)
         p = out.statistics.pca
         echo(f"statistics on {out.statistics.table.n_rows} rows: {p.n_components} "
              f"components, {p.cumulative_pct[p.n_components - 1]:.2f} % of the variance")
-        out.report = write_report(run, method=method)
+        out.report = write_report(run, method=None if analysis.method == "auto"
+                                  else analysis.method)
         echo(f"wrote {out.report}")
     return out

@@ -38,7 +38,7 @@ __all__ = [
     "REPORT", "FIGURES_DIR", "LOCK", "DEM_PHASES",
     "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
-    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS",
+    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS", "default_method",
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
     "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "RunLock", "clean_parts",
     "check_new_run",
@@ -118,6 +118,28 @@ METHOD_DEFINITIONS = {
     IMAGE_BENDS: "loops recognised from the images, bends counted as corners",
 }
 METHODS = tuple(METHOD_DEFINITIONS)
+
+
+def default_method(methods):
+    """The loop method that the statistics and the report use when none is named.
+
+    Parameters
+    ----------
+    methods : iterable of str
+        The methods a table of indexes holds.
+
+    Returns
+    -------
+    str or None
+        ``image`` (the paper's technique) where present, else ``graph_junctions`` (the
+        exact loops counted as an image shows them), else the first of ``methods``; None
+        when there is none.
+    """
+    methods = list(dict.fromkeys(methods))
+    for method in (IMAGE, GRAPH_JUNCTIONS):
+        if method in methods:
+            return method
+    return methods[0] if methods else None
 
 
 # -- snapshots --------------------------------------------------------------------------

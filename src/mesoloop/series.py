@@ -26,6 +26,7 @@ import pandas as pd
 from . import rundir
 from ._io import write_csv
 from ._progress import progress_bar
+from .config import analysis_with
 from .errors import InputError
 
 __all__ = ["analyse_series", "read_macro_table"]
@@ -82,8 +83,9 @@ def _snapshot_arrays(net, macro_row):
     return arrays
 
 
-def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
-                   progress=False, *, px_per_diameter=20.0, line_width=2.0, **options):
+def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=None,
+                   progress=False, *, analysis=None, px_per_diameter=None, line_width=None,
+                   **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
 
     Parameters
@@ -101,12 +103,17 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         Processes on this machine (default: all cores this process may use).
     dask : str or distributed.Client, optional
         Send the frames to this ``dask.distributed`` scheduler instead.
-    images : bool
-        Also render each frame and recognise its loops from the image.
+    images : bool, optional
+        Replaces ``analysis.images``: also render each frame and recognise its loops from
+        the image.
     progress : bool
         Progress bars on stderr.
-    px_per_diameter, line_width : float
-        Rendering scale and line width of the images.
+    analysis : mesoloop.config.AnalysisConfig, optional
+        The parameters of the analysis (default: the defaults); recorded in
+        ``OUT/config.toml``.
+    px_per_diameter, line_width : float, optional
+        Replace ``analysis.px_per_diameter`` and ``analysis.line_width``: rendering scale
+        (pixels per mean diameter) and line width (pixels) of the images.
     **options
         The format's reader options (e.g. ``layout=`` for LIGGGHTS).
 
@@ -127,6 +134,9 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
     from .network.formats import iter_frames, list_frames
 
     out = Path(out)
+    # judged before anything is read or written
+    analysis = analysis_with(analysis, images=images, px_per_diameter=px_per_diameter,
+                             line_width=line_width)
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
@@ -170,8 +180,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         write_csv(out / rundir.SNAPSHOT_INDEX,
                   pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
         # the frames are now a run's snapshots: the run's own analysis does the rest
-        return analyse_run(out, images=images, px_per_diameter=px_per_diameter,
-                           line_width=line_width, progress=progress, jobs=jobs, dask=dask,
+        return analyse_run(out, analysis=analysis, progress=progress, jobs=jobs, dask=dask,
                            scalars=("step", "time"), provenance_extra=dict(
                                format=str(fmt), inputs=[str(p) for p in inputs],
                                macro=None if macro is None else str(macro),

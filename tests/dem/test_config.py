@@ -118,6 +118,10 @@ def test_parameter_table_in_the_docs_is_current():
     text = doc.read_text()
     inner = text.split("<!-- parameters: begin -->\n")[1].split("<!-- parameters: end -->")[0]
     assert inner == parameter_table(), "run python tools/update_parameter_table.py"
+    text = (doc.parent / "pipeline.md").read_text()
+    inner = text.split("<!-- analysis parameters: begin -->\n")[1].split(
+        "<!-- analysis parameters: end -->")[0]
+    assert inner == parameter_table("analysis"), "run python tools/update_parameter_table.py"
 
 
 def test_every_field_has_a_spec_and_types_come_from_annotations():

@@ -11,6 +11,7 @@ domains meet. Step 3: the pixels passing both are the corner pixels (Image IV).
 
 import numpy as np
 
+from ..config import AnalysisConfig
 from ..errors import InputError
 from . import _kernels
 
@@ -18,7 +19,7 @@ __all__ = ["qy_corner_pixels", "group_corners", "merge_corners", "assign_corners
            "corner_centroids", "corner_multiplicity", "DEFAULT_PROBE"]
 
 #: Probe distance d (pixels) of the Q-Y test.
-DEFAULT_PROBE = 2
+DEFAULT_PROBE = AnalysisConfig.probe
 
 
 def _check_labels(labels):

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import AnalysisConfig
 from ..errors import InputError
 
 __all__ = ["ContactImage", "read_image", "as_contact_image", "detect_polarity",
@@ -110,7 +111,7 @@ def _otsu_split(values, maxval):
     return otsu_threshold(values, nbins=maxval + 1)
 
 
-def detect_polarity(luma, maxval, *, min_area=8, crop=1024):
+def detect_polarity(luma, maxval, *, min_area=AnalysisConfig.min_area, crop=1024):
     """Whether the contact lines are the dark class of ``luma``.
 
     The two Otsu classes are told apart by topology, not by their size: the lines form one
@@ -163,7 +164,8 @@ def detect_polarity(luma, maxval, *, min_area=8, crop=1024):
     return not (score_light > score_dark)
 
 
-def as_contact_image(array, *, lines="auto", source="<array>", maxval=None, min_area=8):
+def as_contact_image(array, *, lines="auto", source="<array>", maxval=None,
+                     min_area=AnalysisConfig.min_area):
     """Build a :class:`ContactImage` from an array.
 
     Parameters
@@ -245,7 +247,8 @@ def _from_channels(a, maxval, lines, source, min_area):
     return ContactImage(grey=grey, maxval=int(maxval), inverted=not dark, source=str(source))
 
 
-def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS, min_area=8):
+def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS,
+               min_area=AnalysisConfig.min_area):
     """Read a contact-network image file.
 
     Parameters

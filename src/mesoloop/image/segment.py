@@ -11,6 +11,7 @@
 
 import numpy as np
 
+from ..config import AnalysisConfig
 from ..errors import InputError
 from . import _kernels
 
@@ -18,7 +19,7 @@ __all__ = ["otsu_threshold", "otsu_variance", "line_mask", "label_domains", "ope
            "components", "DEFAULT_MIN_AREA"]
 
 #: Domains (loop interiors) smaller than this many pixels are taken as noise specks.
-DEFAULT_MIN_AREA = 8
+DEFAULT_MIN_AREA = AnalysisConfig.min_area
 
 
 def otsu_variance(hist):

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .._io import atomic_path
+from ..config import AnalysisConfig
 from ..errors import InputError
 from ._kernels import draw_segments
 
@@ -86,8 +87,8 @@ class Rendering:
             Image.fromarray(self.image).save(tmp, format=fmt, **extra)
 
 
-def render_network(network, *, px_per_m=None, px_per_diameter=None, line_width=2.0,
-                   width_by_force=False, antialias=True, margin_px=10):
+def render_network(network, *, px_per_m=None, px_per_diameter=None,
+                   line_width=AnalysisConfig.line_width, width_by_force=False, antialias=True, margin_px=10):
     """Draw the contact network: a line between the centres of every two touching particles.
 
     Wall contacts are not drawn (a :class:`ContactNetwork` holds particle-particle contacts
@@ -100,7 +101,7 @@ def render_network(network, *, px_per_m=None, px_per_diameter=None, line_width=2
         Scale in pixels per unit of the network's coordinates.
     px_per_diameter : float, optional
         Scale in pixels per mean particle diameter (used when ``px_per_m`` is not given;
-        default 20).
+        default ``AnalysisConfig.px_per_diameter``, 20).
     line_width : float
         Line width in pixels; with ``width_by_force`` the width of a contact carrying the
         mean normal force.
@@ -123,7 +124,9 @@ def render_network(network, *, px_per_m=None, px_per_diameter=None, line_width=2
     """
     if px_per_m is None:
         d = 2.0 * float(np.mean(network.radii)) if network.n_particles else 1.0
-        px_per_m = (20.0 if px_per_diameter is None else float(px_per_diameter)) / d
+        if px_per_diameter is None:
+            px_per_diameter = AnalysisConfig.px_per_diameter
+        px_per_m = float(px_per_diameter) / d
     px_per_m = float(px_per_m)
     if not np.isfinite(px_per_m) or px_per_m <= 0:
         raise InputError(f"scale must be positive, got {px_per_m} px per unit")

@@ -21,6 +21,7 @@ import pandas as pd
 from .. import rundir
 from .._io import atomic_path, write_bytes
 from .._tables import read_table
+from ..config import read_analysis
 from ..errors import InputError
 from . import figures, summary
 
@@ -669,7 +670,8 @@ def write_report(run_dir, *, method=None, partial=False):
     run_dir : path
     method : str, optional
         Which method's indexes to plot in Figures 12-15 and Table 2 (default: the one the
-        statistics used, else ``image``, else the first in the table).
+        statistics used, else the run's ``analysis.method``; ``"auto"`` is
+        :func:`mesoloop.rundir.default_method`: ``image``, else ``graph_junctions``).
     partial : bool
         Draw the page without ``indexes.csv``.
 
@@ -698,10 +700,11 @@ def write_report(run_dir, *, method=None, partial=False):
                          f"figure; analyse the run first (mesoloop analyse {run})", run)
     if method is None and pca is not None:
         method = (pca.get("provenance", {}).get("parameters", {}) or {}).get("method")
+    if method is None:
+        method = read_analysis(run).method
     if indexes is not None and "method" in indexes:
         methods = list(dict.fromkeys(indexes["method"]))
-        method = method if method in methods else (rundir.IMAGE if rundir.IMAGE in methods
-                                                   else methods[0])
+        method = method if method in methods else rundir.default_method(methods)
         sel = indexes[indexes["method"] == method].sort_values("axial_strain")
     else:
         sel = indexes

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import rundir
-from ..config import PRESETS, preset, to_dict
+from ..config import PRESETS, SECTIONS, preset, to_dict
 
 __all__ = [
     "QUASI_STATIC_RATIO",
@@ -45,7 +45,8 @@ def run_config(run):
     Returns
     -------
     dict or None
-        ``None`` without a readable ``config.toml``; else ``values`` (nested dicts),
+        ``None`` without a readable ``config.toml`` holding a simulation's parameters;
+        else ``values`` (nested dicts),
         ``engine`` (from the file's header, or None), ``started_from`` (a packing's path, or
         None), ``preset`` (the preset the parameters equal, else None), ``closest`` (the
         presets with the fewest differences, ``closest_differences``) and ``differences``: ``(name, this run,
@@ -59,6 +60,8 @@ def run_config(run):
         values = tomllib.loads(text)
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None
+    if not any(name in values for name in SECTIONS):
+        return None  # the analysis' parameters alone: the folder holds no simulation
     engine = re.search(r"^#\s*engine:\s*(\S+)", text, re.MULTILINE)
     started = re.search(r"^#\s*started from the packing of (.+)$", text, re.MULTILINE)
 

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 
 from .._io import provenance, write_csv, write_json
+from ..config import AnalysisConfig
 from ..errors import InputError
 from ..rundir import PCA_FILE, REGRESSION_FILE
 from .pca import MULTICOLLINEAR_R, PCAResult, PearsonResult, pca, pearson_matrix
@@ -137,8 +138,8 @@ def analyse_table(
     min_eigenvalue=None,
     cumulative_pct=None,
     strain_scale=1.0,
-    max_iter=25,
-    tol=1e-5,
+    max_iter=AnalysisConfig.varimax_max_iter,
+    tol=AnalysisConfig.varimax_tol,
     threshold=MULTICOLLINEAR_R,
 ):
     """Run the paper's Section 4 on a table of indexes.

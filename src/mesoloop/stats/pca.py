@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..config import AnalysisConfig
 from ..errors import InputError
 
 __all__ = [
@@ -215,7 +216,8 @@ def _reflect_and_order(loadings, rotation, sign_rule):
     return loadings[:, order], rotation[:, order]
 
 
-def varimax(loadings, normalize=True, max_iter=25, tol=1e-5, spss_order=True, sign_rule="sum"):
+def varimax(loadings, normalize=True, max_iter=AnalysisConfig.varimax_max_iter,
+            tol=AnalysisConfig.varimax_tol, spss_order=True, sign_rule="sum"):
     """Varimax rotation by Kaiser's pairwise planar rotations (SPSS's algorithm).
 
     Parameters
@@ -491,8 +493,8 @@ def pca(
     n_components=None,
     min_eigenvalue=None,
     cumulative_pct=None,
-    max_iter=25,
-    tol=1e-5,
+    max_iter=AnalysisConfig.varimax_max_iter,
+    tol=AnalysisConfig.varimax_tol,
     sign_rule="sum",
     source=None,
 ):
