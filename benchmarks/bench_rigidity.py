@@ -1,0 +1,99 @@
+"""Rigid clusters of 10,000- and 100,000-disk networks, and the slow reference beside them.
+
+    python benchmarks/bench_rigidity.py [--sizes 10000 100000] [--reference 300 1000]
+
+The networks are ``mesoloop.testing.synthetic_network`` (a jittered triangular lattice's
+Delaunay triangulation with contacts removed: Z near 4.2, loops of every type), with the
+particles in random order (as a simulation's ids lie in space) and 10 % of the contacts
+sliding. For each size and game (frictional (3, 3), frictionless (2, 3)) it times
+``rigid_clusters`` (pebble game, cluster decomposition, spanning, result object) after a
+warm-up call that compiles or loads the kernels, best of 3. The slow reference, the rank of
+the dense rigidity matrix by numpy's SVD (the one the tests use), runs on the smaller sizes
+in the same run, and the ratio reference / pebble game is printed with its floppy modes.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from mesoloop.network import ContactNetwork
+from mesoloop.rigidity import rigid_clusters
+from mesoloop.testing import synthetic_network
+
+
+def network(n_disks, seed=1):
+    side = int(np.ceil(np.sqrt(n_disks)))
+    net = synthetic_network(side, side, merge=0.25, seed=seed)
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(net.n_particles)
+    inv = np.argsort(perm)
+    contacts = inv[net.contacts]
+    contacts = contacts[rng.permutation(len(contacts))]
+    shuffled = ContactNetwork(net.positions[perm], net.radii[perm], contacts)
+    sliding = rng.uniform(size=len(contacts)) < 0.1
+    return shuffled, sliding
+
+
+def dense_reference(net, sliding, frictional):
+    """Nullity of the linearised constraints (bars along branches; disks' contact points)."""
+    n = net.n_particles
+    k = 3 if frictional else 2
+    rows = []
+    d = net.branch_vectors
+    length = np.hypot(d[:, 0], d[:, 1])
+    nv = d / length[:, None]
+    for c, (i, j) in enumerate(net.contacts):
+        row = np.zeros(k * n)
+        row[k * i:k * i + 2] = -nv[c]
+        row[k * j:k * j + 2] = nv[c]
+        rows.append(row)
+        if frictional and not sliding[c]:
+            t = np.array([-nv[c, 1], nv[c, 0]])
+            ai = length[c] * net.radii[i] / (net.radii[i] + net.radii[j])
+            row = np.zeros(k * n)
+            row[k * i:k * i + 2] = -t
+            row[k * j:k * j + 2] = t
+            row[k * i + 2] = -ai
+            row[k * j + 2] = -(length[c] - ai)
+            rows.append(row)
+    mat = np.array(rows)
+    return k * n - np.linalg.matrix_rank(mat)
+
+
+def best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
+    ap.add_argument("--reference", type=int, nargs="+", default=[300, 1000])
+    args = ap.parse_args()
+    warm, s = network(200)
+    for fr in (True, False):
+        rigid_clusters(warm, frictional=fr, sliding=s)
+    print(f"{'disks':>8} {'contacts':>9} {'game':>6} {'pebble s':>9} {'clusters':>8} "
+          f"{'largest':>8} {'floppy':>7} {'SVD s':>8} {'SVD floppy':>10} {'ratio':>7}")
+    for n in sorted(set(args.reference) | set(args.sizes)):
+        net, sliding = network(n)
+        for fr in (True, False):
+            t, rc = best(lambda: rigid_clusters(net, frictional=fr, sliding=sliding),
+                         3 if net.n_particles <= 20000 else 1)
+            ref_t = ref = ratio = ""
+            if n in args.reference:
+                ref_t, ref = best(lambda: dense_reference(net, sliding, fr), 1)
+                ratio = f"{ref_t / t:7.0f}"
+                ref_t = f"{ref_t:8.2f}"
+            print(f"{net.n_particles:8d} {net.n_contacts:9d} {'(3,3)' if fr else '(2,3)':>6} "
+                  f"{t:9.3f} {rc.n_clusters:8d} {rc.largest_fraction:8.3f} "
+                  f"{rc.floppy_modes:7d} {ref_t:>8} {ref!s:>10} {ratio:>7}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

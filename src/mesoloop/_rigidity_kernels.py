@@ -1,0 +1,432 @@
+"""Numba kernels of the (k, l) pebble game and its rigid-cluster decomposition.
+
+Private: :mod:`mesoloop.rigidity` validates the input and calls these with contiguous
+int32 / int64 arrays. The game is played on a multigraph: vertex ``v`` holds ``k`` pebbles,
+``out[v, s]`` is the edge covered by pebble ``s`` of ``v`` (the edge is then directed away
+from ``v``) or -1 for a free pebble. Edges are stored by index, so parallel edges (the two
+constraints of a non-sliding frictional contact) are told apart.
+
+References: D. J. Jacobs and M. F. Thorpe, Phys. Rev. Lett. 75, 4051 (1995);
+D. J. Jacobs and B. Hendrickson, J. Comput. Phys. 137, 346 (1997); A. Lee and I. Streinu,
+Discrete Math. 308, 1425 (2008) for the general (k, l) game.
+"""
+
+import numpy as np
+from numba import njit
+
+_RIGID = 1
+_FLOPPY = 2
+
+
+@njit(cache=True)
+def _free_slot(out, v, k):
+    for s in range(k):
+        if out[v, s] < 0:
+            return s
+    return -1
+
+
+@njit(cache=True)
+def _n_free(out, v, k):
+    c = 0
+    for s in range(k):
+        if out[v, s] < 0:
+            c += 1
+    return c
+
+
+@njit(cache=True)
+def _bring(src, other, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, visited,
+           nvis):
+    """Move one free pebble to ``src`` along a directed path, never taking ``other``'s.
+
+    Depth-first search along covered edges from ``src``. On success the edges of the path
+    are reversed (each pebble moves one step back) and True is returned. The vertices seen
+    are appended to ``visited`` from ``nvis[0]`` on (so that a failed gathering knows the
+    reach of the pair). Vertices are the roots of ``parent`` (contracted rigid bodies).
+    """
+    gen[0] += 1
+    g = gen[0]
+    seen[src] = g
+    seen[other] = g
+    visited[nvis[0]] = src
+    nvis[0] += 1
+    top = 0
+    stack[0] = src
+    ptr[0] = 0
+    while top >= 0:
+        v = stack[top]
+        if ptr[top] >= k:
+            top -= 1
+            continue
+        slot = ptr[top]
+        ptr[top] += 1
+        e = out[v, slot]
+        if e < 0:
+            continue
+        w = _find_root(parent, eu[e]) + _find_root(parent, ev[e]) - v
+        if seen[w] == g:
+            continue
+        seen[w] = g
+        visited[nvis[0]] = w
+        nvis[0] += 1
+        pv[w] = v
+        ps[w] = slot
+        fs = _free_slot(out, w, k)
+        if fs >= 0:
+            x = w
+            while x != src:
+                y = pv[x]
+                sl = ps[x]
+                out[x, fs] = out[y, sl]
+                out[y, sl] = -1
+                fs = sl
+                x = y
+            return True
+        top += 1
+        stack[top] = w
+        ptr[top] = 0
+    return False
+
+
+@njit(cache=True)
+def _gather(u, v, want, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, visited,
+            nvis):
+    """Bring free pebbles to ``u`` and ``v`` until they hold ``want``; the number held."""
+    nvis[0] = 0
+    have = _n_free(out, u, k) + _n_free(out, v, k)
+    while have < want:
+        nvis[0] = 0
+        if _n_free(out, u, k) < k and _bring(u, v, out, k, eu, ev, parent, seen, gen,
+                                              pv, ps, stack, ptr, visited, nvis):
+            have += 1
+            continue
+        if _n_free(out, v, k) < k and _bring(v, u, out, k, eu, ev, parent, seen, gen,
+                                              pv, ps, stack, ptr, visited, nvis):
+            have += 1
+            continue
+        break
+    return have
+
+
+@njit(cache=True)
+def _find_root(parent, a):
+    r = a
+    while parent[r] != r:
+        r = parent[r]
+    while parent[a] != r:  # path compression
+        nxt = parent[a]
+        parent[a] = r
+        a = nxt
+    return r
+
+
+@njit(cache=True)
+def pebble_game(n, k, l, eu, ev):
+    """Play the (k, l) pebble game on the edges in order.
+
+    Parameters
+    ----------
+    n, k, l : int
+        Vertices, pebbles per vertex, and the count ``|E'| <= k |V'| - l`` of the game.
+    eu, ev : int32 arrays, shape (E,)
+        Edge endpoints (vertex indices; parallel edges allowed, loops not).
+
+    Returns
+    -------
+    out : int64 array, shape (n, k)
+        The final pebble cover of the contracted graph (rows of roots only).
+    independent : bool array, shape (E,)
+        Edges accepted by the game (independent constraints).
+    root : int64 array, shape (n,)
+        The rigid body each vertex was contracted into (itself if none; ``l > k`` never
+        contracts).
+
+    Notes
+    -----
+    A failed gathering of ``l + 1`` pebbles on an edge's endpoints proves that their reach
+    spans a tight (rigid) subgraph (Lee and Streinu 2008, lemma 10), so later edges inside
+    it are rejected without a search. For ``l = k`` such a set is contracted into one vertex
+    (a rigid body has k degrees of freedom, as a vertex has): the count of the rest is
+    unchanged, and a search reaching it sees at most k out-edges instead of the whole set,
+    which keeps the game near linear where a large rigid cluster grows. For ``l > k`` (the
+    bar-joint (2, 3) game, where rigid clusters meet at hinges and cannot be contracted
+    into a vertex) each vertex keeps the label of the last tight set found around it, which
+    is never wrong, only less often of use.
+    """
+    m = len(eu)
+    out = -np.ones((n, k), dtype=np.int64)
+    independent = np.zeros(m, dtype=np.bool_)
+    seen = np.zeros(n, dtype=np.int64)
+    gen = np.zeros(1, dtype=np.int64)
+    pv = np.zeros(n, dtype=np.int64)
+    ps = np.zeros(n, dtype=np.int64)
+    stack = np.zeros(n + 1, dtype=np.int64)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    visited = np.zeros(2 * n + 2, dtype=np.int64)
+    nvis = np.zeros(1, dtype=np.int64)
+    merge = l <= k
+    parent = np.arange(n)
+    block = -np.ones(n, dtype=np.int64)
+    nblock = 0
+    for e in range(m):
+        u = _find_root(parent, eu[e])
+        v = _find_root(parent, ev[e])
+        if u == v:
+            continue  # inside a rigid body: redundant
+        if not merge and block[u] >= 0 and block[u] == block[v]:
+            continue
+        have = _gather(u, v, l + 1, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr,
+                       visited, nvis)
+        if have >= l + 1:
+            s = _free_slot(out, u, k)
+            if s < 0:
+                s = _free_slot(out, v, k)
+                out[v, s] = e
+            else:
+                out[u, s] = e
+            independent[e] = True
+            continue
+        # Rejected: the reach of {u, v} (both failed searches; a vertex with all its
+        # pebbles free reaches only itself) is tight.
+        if merge:
+            # Contract it to one vertex (a rigid body). No covered edge leaves a reach, so
+            # the body keeps no out-edge, and it holds the l = k free pebbles of the reach.
+            for t in range(nvis[0]):
+                parent[visited[t]] = u
+            parent[v] = u
+            for s in range(k):
+                out[u, s] = -1
+        else:
+            for t in range(nvis[0]):
+                block[visited[t]] = nblock
+            block[u] = nblock
+            block[v] = nblock
+            nblock += 1
+    for a in range(n):
+        parent[a] = _find_root(parent, a)
+    return out, independent, parent
+
+
+@njit(cache=True)
+def _probe(w, cur, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr, visited, nvis):
+    """Can vertex ``w`` get a free pebble while the cluster's pinned pebbles stay put?
+
+    Vertices marked in this cluster search (``mstamp == cur``) short-cut the search: a
+    floppy one leads to a pebble, a rigid one to none. On failure the vertices seen are
+    left in ``visited[:nvis[0]]``; on success the path (the stack) is marked floppy.
+    """
+    gen[0] += 1
+    g = gen[0]
+    seen[w] = g
+    nvis[0] = 0
+    visited[0] = w
+    nvis[0] = 1
+    if _free_slot(out, w, k) >= 0:
+        mstamp[w] = cur
+        mval[w] = _FLOPPY
+        return True
+    top = 0
+    stack[0] = w
+    ptr[0] = 0
+    while top >= 0:
+        v = stack[top]
+        if ptr[top] >= k:
+            top -= 1
+            continue
+        slot = ptr[top]
+        ptr[top] += 1
+        e = out[v, slot]
+        if e < 0:
+            continue
+        x = eu[e] + ev[e] - v
+        if seen[x] == g:
+            continue
+        seen[x] = g
+        found = False
+        if mstamp[x] == cur:
+            if mval[x] == _FLOPPY:
+                found = True
+            else:
+                continue  # rigid: nothing beyond it has a free pebble
+        elif _free_slot(out, x, k) >= 0:
+            found = True
+        if found:
+            for t in range(top + 1):
+                mstamp[stack[t]] = cur
+                mval[stack[t]] = _FLOPPY
+            mstamp[x] = cur
+            mval[x] = _FLOPPY
+            return True
+        visited[nvis[0]] = x
+        nvis[0] += 1
+        top += 1
+        stack[top] = x
+        ptr[top] = 0
+    return False
+
+
+@njit(cache=True)
+def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge):
+    """Decompose the edges into rigid clusters (Jacobs and Hendrickson 1997).
+
+    For each edge not yet labelled, ``l + 1`` pebbles are sought on its endpoints: if they
+    come, the edge is in no rigid cluster. Otherwise ``l`` pebbles are pinned there and the
+    cluster grows from the pair: a neighbour that cannot get a free pebble is rigidly
+    attached, and so is every vertex its failed search saw.
+
+    Parameters
+    ----------
+    n, k, l, eu, ev : as for :func:`pebble_game`, the endpoints mapped to their roots
+        (an edge inside a contracted body joins a root to itself and is skipped)
+    out : int64 array, shape (n, k)
+        The cover that :func:`pebble_game` returned (modified in place: pebbles move).
+    adj_start, adj_edge : int64 arrays
+        Incident edges of vertex ``v``: ``adj_edge[adj_start[v]:adj_start[v + 1]]``.
+
+    Returns
+    -------
+    label : int64 array, shape (E,)
+        Rigid cluster of each edge (0, 1, ... in order of discovery), -1 for none.
+    vlabel : int64 array, shape (n,)
+        For ``l <= k`` (disjoint clusters): the cluster of each vertex, -1 for none.
+    n_clusters : int
+    """
+    m = len(eu)
+    label = -np.ones(m, dtype=np.int64)
+    vlabel = -np.ones(n, dtype=np.int64)
+    mstamp = -np.ones(n, dtype=np.int64)
+    mval = np.zeros(n, dtype=np.int8)
+    seen = np.zeros(n, dtype=np.int64)
+    gen = np.zeros(1, dtype=np.int64)
+    pv = np.zeros(n, dtype=np.int64)
+    ps = np.zeros(n, dtype=np.int64)
+    stack = np.zeros(n + 1, dtype=np.int64)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    visited = np.zeros(2 * n + 2, dtype=np.int64)
+    nvis = np.zeros(1, dtype=np.int64)
+    queue = np.zeros(n, dtype=np.int64)
+    ident = np.arange(n)
+    disjoint = l <= k  # then rigid clusters share no vertex (a shared one would join them)
+    cid = 0
+    for e in range(m):
+        if label[e] >= 0:
+            continue
+        u = eu[e]
+        v = ev[e]
+        if u == v:
+            continue  # inside a contracted body
+        if disjoint and (vlabel[u] >= 0 or vlabel[v] >= 0):
+            continue
+        have = _gather(u, v, l + 1, out, k, eu, ev, ident, seen, gen, pv, ps, stack, ptr,
+                       visited, nvis)
+        if have > l:
+            continue
+        mstamp[u] = cid
+        mval[u] = _RIGID
+        mstamp[v] = cid
+        mval[v] = _RIGID
+        queue[0] = u
+        queue[1] = v
+        nq = 2
+        q = 0
+        while q < nq:
+            a = queue[q]
+            q += 1
+            for t in range(adj_start[a], adj_start[a + 1]):
+                f = adj_edge[t]
+                w = eu[f] + ev[f] - a
+                if w == a or mstamp[w] == cid:
+                    continue
+                if not _probe(w, cid, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr,
+                              visited, nvis):
+                    for s in range(nvis[0]):
+                        x = visited[s]
+                        mstamp[x] = cid
+                        mval[x] = _RIGID
+                        queue[nq] = x
+                        nq += 1
+        for s in range(nq):
+            a = queue[s]
+            vlabel[a] = cid
+            for t in range(adj_start[a], adj_start[a + 1]):
+                f = adj_edge[t]
+                w = eu[f] + ev[f] - a
+                if mstamp[w] == cid and mval[w] == _RIGID:
+                    label[f] = cid
+        cid += 1
+    return label, vlabel, cid
+
+
+@njit(cache=True)
+def windings(n, cont_start, cont_order, contacts, branch, cell, shift):
+    """Per cluster, whether its contacts close a loop around the periodic cell.
+
+    A union-find with offsets places each cluster's particles at unwrapped positions along
+    its branch vectors; a contact whose ends are already placed but whose branch disagrees
+    with the placement by a lattice vector ``a (Lx, 0) + b (shift, Ly)`` winds the cell
+    (``a != 0``: in x, ``b != 0``: in y).
+
+    Returns
+    -------
+    wraps : bool array, shape (C, 2)
+    """
+    nc = len(cont_start) - 1
+    wraps = np.zeros((nc, 2), dtype=np.bool_)
+    parent = np.arange(n)
+    off = np.zeros((n, 2))
+    size = np.ones(n, dtype=np.int64)
+    lx = cell[0]
+    ly = cell[1]
+    for c in range(nc):
+        for t in range(cont_start[c], cont_start[c + 1]):
+            ci = cont_order[t]
+            for end in range(2):
+                p = contacts[ci, end]
+                parent[p] = p
+                size[p] = 1
+                off[p, 0] = 0.0
+                off[p, 1] = 0.0
+        for t in range(cont_start[c], cont_start[c + 1]):
+            ci = cont_order[t]
+            i = contacts[ci, 0]
+            j = contacts[ci, 1]
+            # roots and offsets (position of the vertex relative to its root)
+            ri = i
+            oxi = 0.0
+            oyi = 0.0
+            while parent[ri] != ri:
+                oxi += off[ri, 0]
+                oyi += off[ri, 1]
+                ri = parent[ri]
+            rj = j
+            oxj = 0.0
+            oyj = 0.0
+            while parent[rj] != rj:
+                oxj += off[rj, 0]
+                oyj += off[rj, 1]
+                rj = parent[rj]
+            bx = branch[ci, 0]
+            by = branch[ci, 1]
+            if ri == rj:
+                dx = oxi + bx - oxj
+                dy = oyi + by - oyj
+                b = np.round(dy / ly)
+                a = np.round((dx - b * shift) / lx)
+                if b != 0:
+                    wraps[c, 1] = True
+                if a != 0:
+                    wraps[c, 0] = True
+            elif size[ri] >= size[rj]:
+                # place root rj so that j sits at i + branch (union by size keeps the
+                # chains short, since offsets forbid path compression here)
+                parent[rj] = ri
+                off[rj, 0] = oxi + bx - oxj
+                off[rj, 1] = oyi + by - oyj
+                size[ri] += size[rj]
+            else:
+                parent[ri] = rj
+                off[ri, 0] = oxj - bx - oxi
+                off[ri, 1] = oyj - by - oyi
+                size[rj] += size[ri]
+    return wraps
