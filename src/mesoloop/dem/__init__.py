@@ -9,11 +9,13 @@ kernels compile (and are cached on disk) at their first call.
 
 from .biaxial import HISTORY_COLUMNS, BiaxialResult, record_strains, run_biaxial, system_from_config
 from .engine import WALL_NAMES, BlowUpError, DEMSystem, Measurement, critical_time_step
+from .interface import EngineParameters
 from .export import export_series, export_snapshot
 from .sample import make_sample
 
 __all__ = [
     "DEMSystem",
+    "EngineParameters",
     "Measurement",
     "BlowUpError",
     "critical_time_step",

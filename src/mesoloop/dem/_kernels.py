@@ -535,6 +535,71 @@ def _step_status(block_out, coord, ref_walls, prm):
     return status
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def servo_velocities(coord, mode, target, isteps, vint, force, stiffness, thickness, dt,
+                     gain, vmax, every, vel):
+    """The servo law: each wall's velocity from the forces of a step (both engines').
+
+    Parameters
+    ----------
+    coord : (4,) float
+        Wall coordinates, m (the lengths: height for walls 0 and 1, width for 2 and 3).
+    mode : (4,) int
+        0 velocity, 1 servo.
+    target : (4,) float
+        m/s along the coordinate (velocity) or the stress to reach, Pa (servo).
+    isteps : (4,) float
+        Integral time of each servo wall's PI law, in steps (0: proportional only).
+    vint : (4,) float
+        The integral parts, m/s inward; updated in place.
+    force, stiffness : (4,) float
+        Normal force on each wall (N) and the sum of its contacts' normal stiffness (N/m).
+    thickness, dt : float
+        m, s.
+    gain, vmax : float
+        alpha_g and the velocity cap, m/s.
+    every : float
+        Steps until the next update (1.0: every step); the integral part grows by that
+        many steps' worth, so that its integral time stays in steps.
+    vel : (4,) float
+        Receives the velocity of each wall along its coordinate, m/s.
+
+    Notes
+    -----
+    A servo wall moves inwards at G (sigma_target - sigma), sigma = force / (L t),
+    G = gain L t / (stiffness dt), capped at ``vmax``; a wall that touches nothing
+    (stiffness 0) moves at ``vmax``, inwards while its stress is below the target. Where
+    ``isteps[w] > 0`` the integral part ``vint[w]`` grows at each update by ``every`` times
+    the proportional speed over ``isteps[w]``, clamped to ``vmax`` against windup, and is
+    added to it (a PI law), so a wall that must keep moving does so without a standing
+    stress error. The integral part is kept as a velocity so that a change of G
+    (contacts coming and going) does not make it jump.
+    """
+    height = coord[3] - coord[2]
+    width = coord[1] - coord[0]
+    for w in range(4):
+        if mode[w] == 0:
+            vel[w] = target[w]
+            continue
+        length = height if w < 2 else width
+        sigma = force[w] / (length * thickness)
+        err = target[w] - sigma
+        if stiffness[w] > 0.0:
+            up = gain * length * thickness / (stiffness[w] * dt) * err
+            if isteps[w] > 0.0:
+                vi = vint[w] + every * up / isteps[w]
+                vint[w] = min(max(vi, -vmax), vmax)
+            u = up + vint[w]
+        else:
+            u = vmax if err > 0.0 else -vmax
+        if u > vmax:
+            u = vmax
+        elif u < -vmax:
+            u = -vmax
+        # inward is +x for the left wall, -x for the right, +y bottom, -y top
+        vel[w] = -u * (WALL_NX[w] + WALL_NY[w])
+
+
 @njit(cache=True, error_model="numpy")
 def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     """Advance up to ``max_steps`` steps; stop early on an event.
@@ -562,14 +627,9 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
 
     Notes
     -----
-    Each step: pair forces, particle pass, then the walls. Wall w is moved with velocity
-    ``target[w]`` (m/s along its coordinate) when ``mode[w] == 0``, and by the servo law
-    towards the stress ``target[w]`` (Pa) when ``mode[w] == 1``: inward speed =
-    G (sigma_target - sigma_measured), G = gain L t / (sum k_n dt), capped at ``vmax`` (and
-    equal to ``vmax`` while the wall touches nothing). Where ``isteps[w] > 0`` an integral
-    part is added: ``vint[w]`` grows each step by the proportional speed over ``isteps[w]``
-    (a PI law with an integral time of that many steps), so a wall that must keep moving
-    does so without a standing stress error.
+    Each step: pair forces, particle pass, then the walls, moved by the velocities of
+    :func:`servo_velocities` (a velocity wall at its ``target[w]``, a servo wall by the
+    servo law, from the forces of this step) for one step.
 
     A rebuild is asked for when a disk has moved more than ``sqrt(half_skin2)`` or a wall
     more than ``wall_reach`` since the list was built (``disks.ref_pos``, ``walls.ref``):
@@ -579,17 +639,10 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     block_out = disks.block_out
     coord = walls.coord
     wall_vel = walls.vel
-    wall_mode = walls.mode
-    wall_target = walls.target
-    wall_isteps = walls.isteps
-    wall_vint = walls.vint
     wall_force = walls.force
     wall_stiff = walls.stiffness
     ref_walls = walls.ref
     dt = prm.dt
-    thickness = prm.thickness
-    gain = prm.gain
-    vmax = prm.vmax
     for s in range(max_steps):
         if parallel:
             pair_forces(disks, pairs, prm)
@@ -598,31 +651,9 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
             pair_forces_serial(disks, pairs, prm)
             particle_pass_serial(disks, pairs, walls, prm)
         _wall_sums(block_out, wall_force, wall_stiff)
-        height = coord[3] - coord[2]
-        width = coord[1] - coord[0]
-        for w in range(4):
-            if wall_mode[w] == 0:
-                wall_vel[w] = wall_target[w]
-            else:
-                length = height if w < 2 else width
-                sigma = wall_force[w] / (length * thickness)
-                err = wall_target[w] - sigma
-                if wall_stiff[w] > 0.0:
-                    up = gain * length * thickness / (wall_stiff[w] * dt) * err
-                    if wall_isteps[w] > 0.0:
-                        # integral part kept as a velocity, so a change of G (contacts
-                        # coming and going) does not make it jump; clamped against windup
-                        vi = wall_vint[w] + up / wall_isteps[w]
-                        wall_vint[w] = min(max(vi, -vmax), vmax)
-                    u = up + wall_vint[w]
-                else:
-                    u = vmax if err > 0.0 else -vmax
-                if u > vmax:
-                    u = vmax
-                elif u < -vmax:
-                    u = -vmax
-                # inward is +x for the left wall, -x for the right, +y bottom, -y top
-                wall_vel[w] = -u * (WALL_NX[w] + WALL_NY[w])
+        servo_velocities(coord, walls.mode, walls.target, walls.isteps, walls.vint,
+                         wall_force, wall_stiff, prm.thickness, dt, prm.gain, prm.vmax, 1.0,
+                         wall_vel)
         for w in range(4):
             coord[w] += wall_vel[w] * dt
         status = _step_status(block_out, coord, ref_walls, prm)

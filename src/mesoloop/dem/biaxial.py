@@ -53,7 +53,7 @@ from .._progress import progress_bar
 from ..config import DEMConfig, load_config, replace_values, save_config, to_toml, validate
 from ..errors import InputError
 from ..rundir import HISTORY_COLUMNS, HISTORY_INT_COLUMNS, STAGES
-from .interface import BlowUpError
+from .interface import BlowUpError, EngineParameters
 from .sample import make_sample
 
 __all__ = ["HISTORY_COLUMNS", "ENGINES", "BiaxialResult", "run_biaxial", "record_strains",
@@ -162,22 +162,6 @@ def run_engine(engine=None, run_dir=None, resume=False):
     return "builtin"
 
 
-def _engine_options(config, engine):
-    s, c, i = config.sample, config.contact, config.integration
-    out = dict(
-        density=s.density, thickness=s.thickness,
-        stiffness_mode=c.stiffness_mode, effective_modulus=c.effective_modulus, kn=c.kn,
-        stiffness_ratio=c.stiffness_ratio, friction=c.friction, wall_friction=c.wall_friction,
-        damping=config.damping.alpha, gravity=i.gravity, safety_factor=i.safety_factor,
-        skin=i.skin * s.d_min, servo_gain=config.servo.gain,
-        servo_max_velocity=config.servo.max_velocity,
-        parallel={"auto": None, "yes": True, "no": False}[i.threads])
-    if _engine_class(engine).has_fire:
-        out.update(fire_max_time_step=config.protocol.fire_max_time_step,
-                   fire_wall_mass=config.protocol.fire_wall_mass)
-    return out
-
-
 def make_engine(config, position, radius, walls, engine="builtin", **options):
     """An engine with the disks and walls given and the parameters of ``config``.
 
@@ -192,7 +176,7 @@ def make_engine(config, position, radius, walls, engine="builtin", **options):
     **options
         Passed on to the engine's class (e.g. ``servo_every`` for LAMMPS).
     """
-    return _engine_class(engine)(position, radius, walls, **_engine_options(config, engine),
+    return _engine_class(engine)(position, radius, walls, EngineParameters.from_config(config),
                                   **options)
 
 

@@ -30,15 +30,15 @@ import math
 
 import numpy as np
 
-from ..config import ProtocolConfig, check_value, spec_of
+from ..config import IntegrationConfig, ProtocolConfig, check_value, spec_of
 from ..errors import InputError
-from ..network.core import rattler_mask
 from . import _kernels as K
-from .interface import WALL_NAMES, BlowUpError, Engine, Measurement
+from .interface import (WALL_NAMES, BlowUpError, Engine, EngineParameters, Measurement,
+                        wall_settings)
 
-__all__ = ["DEMSystem", "Measurement", "BlowUpError", "critical_time_step", "check_disks",
-           "check_parameters", "WALL_NAMES", "PARALLEL_MIN", "MAX_SAFETY",
-           "FIRE_MAX_DT"]
+__all__ = ["DEMSystem", "EngineParameters", "Measurement", "BlowUpError",
+           "critical_time_step", "check_disks", "check_parameters", "WALL_NAMES",
+           "PARALLEL_MIN", "MAX_SAFETY", "FIRE_MAX_DT"]
 
 #: Largest accepted time step, in units of sqrt(m_min / k_max) (see the module notes):
 #: the bound of ``integration.safety_factor``.
@@ -116,14 +116,21 @@ def check_disks(position, radius, walls):
     return pos, rad, wl
 
 
-def check_parameters(radius, *, density, thickness, stiffness_mode, effective_modulus, kn,
-                     stiffness_ratio, friction, wall_friction, damping, gravity, servo_gain,
-                     servo_max_velocity, safety_factor, dt, skin, source):
-    """Judge an engine's parameters by the specs of the configuration; the time step.
+def check_parameters(radius, params, source):
+    """The time step and the skin of ``params`` for disks of these radii, or one InputError.
 
-    One rule per parameter, wherever a value enters (a TOML file, ``--set``, an engine's
-    constructor); the message names the parameter. The skin, in metres here, is judged in
-    units of the smallest diameter, as the configuration gives it.
+    The parameters themselves were judged by the configuration's specs when
+    ``params`` was made (:class:`EngineParameters`); what depends on the disks is judged
+    here. The skin, in metres, is judged in units of the smallest diameter, as the
+    configuration gives it.
+
+    Parameters
+    ----------
+    radius : (N,) float
+        m.
+    params : EngineParameters
+    source : str
+        Named in the messages (the engine's class).
 
     Returns
     -------
@@ -132,29 +139,23 @@ def check_parameters(radius, *, density, thickness, stiffness_mode, effective_mo
     critical : float
         :func:`critical_time_step`, s.
     skin : float
-        m (default 0.4 of the smallest radius).
+        m (default: ``integration.skin``'s default times the smallest diameter).
     """
-    for name, value in (("sample.density", density), ("sample.thickness", thickness),
-                        ("contact.stiffness_mode", stiffness_mode),
-                        ("contact.effective_modulus", effective_modulus),
-                        ("contact.kn", kn), ("contact.stiffness_ratio", stiffness_ratio),
-                        ("contact.friction", friction),
-                        ("contact.wall_friction", wall_friction),
-                        ("damping.alpha", damping), ("integration.gravity", gravity),
-                        ("servo.gain", servo_gain),
-                        ("servo.max_velocity", servo_max_velocity)):
-        check_value(name, value, source=source)
-    tc = critical_time_step(radius, density, thickness, stiffness_mode, effective_modulus, kn)
+    p = params
+    tc = critical_time_step(radius, p.density, p.thickness, p.stiffness_mode,
+                            p.effective_modulus, p.kn)
+    dt = p.dt
     if dt is None:
-        dt = check_value("integration.safety_factor", safety_factor, source) * tc
+        dt = p.safety_factor * tc
     elif not (0 < dt <= MAX_SAFETY * tc):
         raise InputError(
             f"{dt:.3g} s is above {MAX_SAFETY} sqrt(m_min/k_max) = {MAX_SAFETY * tc:.3g} s, "
             "where a dense packing is unstable", "dt")
-    skin = float(skin) if skin is not None else 0.4 * float(np.min(radius))
-    check_value("integration.skin", skin / (2.0 * float(np.min(radius))),
+    d_min = 2.0 * float(np.min(radius))
+    skin = p.skin if p.skin is not None else IntegrationConfig.skin * d_min
+    check_value("integration.skin", skin / d_min,
                 source=f"{source} skin (m) over the smallest diameter")
-    return float(dt), tc, skin
+    return float(dt), tc, float(skin)
 
 
 class DEMSystem(Engine):
@@ -168,37 +169,18 @@ class DEMSystem(Engine):
         m, positive.
     walls : (4,) array_like
         ``x_left, x_right, y_bottom, y_top``, m; every centre must be inside.
-    density, thickness : float
-        kg/m^3, m.
-    stiffness_mode : {"deformability", "constant"}
-    effective_modulus, kn, stiffness_ratio : float
-        E* (Pa), the constant-mode kn (N/m), kappa = kn/ks.
-    friction, wall_friction : float
-        Coulomb coefficients disk-disk and disk-wall.
-    damping : float
-        Local damping alpha in [0, 1).
-    gravity : float
-        m/s^2 along -y.
-    safety_factor : float
-        dt = safety_factor * :func:`critical_time_step`, unless ``dt`` is given.
-    dt : float, optional
-        Explicit time step, s; refused above ``MAX_SAFETY`` * :func:`critical_time_step`.
-    skin : float
-        Verlet skin in m.
-    servo_gain, servo_max_velocity : float
-        The servo law's alpha_g and velocity cap (m/s).
+    params : EngineParameters, optional
+        The physical and numerical parameters (default: the configuration's defaults;
+        ``EngineParameters.from_config(config)`` for a configuration's).
     velocity : (N, 2) array_like, optional
     omega : (N,) array_like, optional
         Initial velocities (m/s) and angular velocities (rad/s); zero by default.
     parallel : bool, optional
-        Use numba's threads (default: from ``PARALLEL_MIN`` disks on). Results are bitwise
-        the same either way.
-    fire_max_time_step : float
-        The largest step of :meth:`relax`, in units of :func:`critical_time_step` (as
-        ``safety_factor``); ``fire_max_dt`` is it in s.
-    fire_wall_mass : float
-        Mass of a servo wall in :meth:`relax`, in masses of the disks along it: its length
-        (when the relaxation starts) over the mean diameter, times the mean disk mass.
+        Use numba's threads (default: as ``params.threads`` says; its "auto" from
+        ``PARALLEL_MIN`` disks on). Results are bitwise the same either way.
+    **changes
+        Fields of :class:`EngineParameters` that replace those of ``params``
+        (``DEMSystem(p, r, w, friction=0.3, damping=0.0)``).
 
     Notes
     -----
@@ -215,21 +197,12 @@ class DEMSystem(Engine):
     name = "builtin"
     has_fire = True
 
-    def __init__(self, position, radius, walls, *, density=2650.0, thickness=1.0,
-                 stiffness_mode="deformability", effective_modulus=1.0e8, kn=1.0e8,
-                 stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
-                 gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
-                 servo_max_velocity=0.5, velocity=None, omega=None, parallel=None,
-                 fire_max_time_step=FIRE_MAX_DT,
-                 fire_wall_mass=ProtocolConfig.fire_wall_mass):
+    def __init__(self, position, radius, walls, params=None, *, velocity=None, omega=None,
+                 parallel=None, **changes):
+        prm = EngineParameters.given(params, **changes)
         pos, rad, wl = check_disks(position, radius, walls)
         n = pos.shape[0]
-        dt, tc, skin = check_parameters(
-            rad, density=density, thickness=thickness, stiffness_mode=stiffness_mode,
-            effective_modulus=effective_modulus, kn=kn, stiffness_ratio=stiffness_ratio,
-            friction=friction, wall_friction=wall_friction, damping=damping, gravity=gravity,
-            servo_gain=servo_gain, servo_max_velocity=servo_max_velocity,
-            safety_factor=safety_factor, dt=dt, skin=skin, source="DEMSystem")
+        dt, tc, skin = check_parameters(rad, prm, source="DEMSystem")
         self.n = n
         self.radius = rad
         self.position = pos
@@ -238,22 +211,22 @@ class DEMSystem(Engine):
         self.omega = np.zeros(n) if omega is None else np.array(omega, dtype=np.float64).reshape(n)
         self.walls = wl
         self.wall_velocity = np.zeros(4)
-        self.thickness = float(thickness)
-        self.mass = density * math.pi * rad**2 * thickness
+        self.thickness = prm.thickness
+        self.mass = prm.density * math.pi * rad**2 * prm.thickness
         self.inertia = 0.5 * self.mass * rad**2
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / self.inertia
-        self.mode = 0 if stiffness_mode == "deformability" else 1
-        self.emod_t = float(effective_modulus) * thickness
-        self.kn_const = float(kn)
+        self.mode = 0 if prm.stiffness_mode == "deformability" else 1
+        self.emod_t = prm.effective_modulus * prm.thickness
+        self.kn_const = prm.kn
         self.kn_wall = 2.0 * self.emod_t if self.mode == 0 else self.kn_const
-        self.inv_kappa = 1.0 / float(stiffness_ratio)
-        self.friction = float(friction)
-        self.wall_friction = float(wall_friction)
-        self.damping = float(damping)
-        self.gravity = float(gravity)
-        self.servo_gain = float(servo_gain)
-        self.servo_max_velocity = float(servo_max_velocity)
+        self.inv_kappa = 1.0 / prm.stiffness_ratio
+        self.friction = prm.friction
+        self.wall_friction = prm.wall_friction
+        self.damping = prm.damping
+        self.gravity = prm.gravity
+        self.servo_gain = prm.servo_gain
+        self.servo_max_velocity = prm.servo_max_velocity
         self.critical_dt = tc
         self.dt = dt
         self.skin = skin
@@ -264,12 +237,11 @@ class DEMSystem(Engine):
         self.wall_force = np.zeros(4)
         self.wall_stiffness = np.zeros(4)
         self.wall_shear = np.zeros((n, 4))
-        self.parallel = bool(n >= PARALLEL_MIN if parallel is None else parallel)
-        # judged by the configuration's specs, as check_parameters judges the others
-        self.fire_max_dt = float(check_value("protocol.fire_max_time_step",
-                                             fire_max_time_step, "DEMSystem")) * tc
-        self.fire_wall_mass = float(check_value("protocol.fire_wall_mass", fire_wall_mass,
-                                                "DEMSystem"))
+        if parallel is None:
+            parallel = {"auto": n >= PARALLEL_MIN, "yes": True, "no": False}[prm.threads]
+        self.parallel = bool(parallel)
+        self.fire_max_dt = prm.fire_max_time_step * tc
+        self.fire_wall_mass = prm.fire_wall_mass
         # FIRE's state (step 0: not started; see _kernels.FIRE_*)
         self.fire = np.zeros(K.FIRE_SIZE)
         self.step_count = 0
@@ -298,17 +270,8 @@ class DEMSystem(Engine):
             Integral time, in steps, of each servo wall's PI law (0: PFC's proportional law,
             the default). The integral parts start from zero.
         """
-        if len(modes) != 4 or len(targets) != 4:
-            raise InputError("need 4 modes and 4 targets (left, right, bottom, top)", "set_walls")
-        for m in modes:
-            if m not in ("velocity", "servo"):
-                raise InputError(f"wall mode must be 'velocity' or 'servo', got {m!r}", "set_walls")
-        self.wall_mode = np.array([0 if m == "velocity" else 1 for m in modes], np.int64)
-        self.wall_target = np.array(targets, dtype=np.float64)
-        steps = np.zeros(4) if integral_steps is None else np.array(integral_steps, np.float64)
-        if steps.shape != (4,) or np.any(steps < 0) or not np.all(np.isfinite(steps)):
-            raise InputError("need 4 non-negative integral times (steps)", "set_walls")
-        self.wall_integral_steps = steps
+        self.wall_mode, self.wall_target, self.wall_integral_steps = wall_settings(
+            modes, targets, integral_steps)
         self.wall_integral_velocity = np.zeros(4)
 
     # --------------------------------------------------------- neighbour list
@@ -524,21 +487,12 @@ class DEMSystem(Engine):
             self.rebuild()
         pairs, fn, fs, wpairs, wfn, wfs, wall_force, love, sums = K.measure(
             *self._kernel_state(mu))
-        w = self.walls
-        width, height = w[1] - w[0], w[3] - w[2]
-        lengths = np.array([height, height, width, width]) * self.thickness
-        area = width * height * self.thickness
-        love = love / area
-        love = 0.5 * (love + love.T)
-        n_cont = sums[4]
-        ratio = (sums[2] / self.n) / (sums[3] / n_cont) if n_cont > 0 and sums[3] > 0 else math.inf
-        removed = rattler_mask(pairs, self.n)
-        return Measurement(
+        return Measurement.from_sums(
             contacts=pairs, normal_force=fn, shear_force=fs, wall_contacts=wpairs,
             wall_normal_force=wfn, wall_shear_force=wfs, wall_force=wall_force,
-            wall_stress=wall_force / lengths, love=love, kinetic_energy=float(sums[0]),
-            elastic_energy=float(sums[1]), unbalanced_ratio=float(ratio),
-            coordination_number=2.0 * pairs.shape[0] / self.n, n_rattlers=int(removed.sum()))
+            love_sum=love, kinetic_energy=sums[0], elastic_energy=sums[1],
+            net_force_sum=sums[2], contact_force_sum=sums[3], walls=self.walls,
+            thickness=self.thickness, n=self.n)
 
     # ---------------------------------------------------------- checkpoints
     _ARRAYS = ("radius", "position", "velocity", "omega", "walls", "wall_velocity", "mass",

@@ -21,12 +21,13 @@ agreement and speed.
   kn, friction ``wall_friction``) on four ``region plane``s that move by displacement
   variables (``move v_d0 NULL NULL``); their ``contacts`` arrays give the wall forces.
 - Local damping: ``fix damping/cundall alpha alpha``, the last force fix.
-- The servo law runs in Python inside the LAMMPS run: a ``fix external pf/callback`` calls
+- The servo law runs inside the LAMMPS run: a ``fix external pf/callback`` calls
   :meth:`LammpsEngine._servo` every ``servo_every`` steps, after the forces of the step; it
-  reduces the wall forces and contact counts over the ranks, applies the law of
-  :func:`mesoloop.dem._kernels.run_steps` (proportional part and PI part) and sets each
-  wall's displacement variable (through LAMMPS internal variables) for the next steps, so a
-  wall moves at constant velocity between two updates. With ``servo_every = 1`` (the
+  reduces the wall forces and contact counts over the ranks, applies the servo law
+  (:func:`mesoloop.dem._kernels.servo_velocities`, the function the built-in engine's step
+  calls: proportional part, PI part, velocity cap) and sets each wall's displacement
+  variable (through LAMMPS internal variables) for the next steps, so a wall moves at
+  constant velocity between two updates. With ``servo_every = 1`` (the
   default) the walls follow the built-in engine's every-step servo step for step; a coarser
   update multiplies the loop gain (10 steps with the gain 0.5 made the walls oscillate).
 - ``stop_height`` is exact to the step: the wall motion up to the next servo update is
@@ -53,10 +54,10 @@ import tempfile
 import numpy as np
 
 from ..errors import InputError
-from ..network.core import rattler_mask
+from . import _kernels as K
 from . import _mpi
 from .engine import check_disks, check_parameters
-from .interface import BlowUpError, Engine, Measurement
+from .interface import BlowUpError, Engine, EngineParameters, Measurement, wall_settings
 
 __all__ = ["LammpsEngine", "mpiexec_command", "stiffness_types"]
 
@@ -213,13 +214,11 @@ class LammpsEngine(Engine):
 
     Parameters
     ----------
-    position, radius, walls, density, thickness, stiffness_mode, effective_modulus, kn, \
-stiffness_ratio, friction, wall_friction, damping, gravity, safety_factor, dt, skin, \
-servo_gain, servo_max_velocity, velocity, omega
-        As for :class:`mesoloop.dem.DEMSystem` (same defaults, same checks, the same time
-        step). ``velocity`` and ``omega`` are taken as LAMMPS's full-step velocities.
-    parallel : bool, optional
-        Ignored (LAMMPS parallelises over MPI ranks).
+    position, radius, walls, params, velocity, omega, **changes
+        As for :class:`mesoloop.dem.DEMSystem` (one :class:`EngineParameters`, the same
+        checks, the same time step; ``params.threads`` and the FIRE parameters are not
+        used: LAMMPS parallelises over MPI ranks and runs the damped isotropic stage).
+        ``velocity`` and ``omega`` are taken as LAMMPS's full-step velocities.
     servo_every : int
         Steps between two updates of the servo walls (1: every step, as the built-in engine).
         Between updates a wall keeps its velocity; the integral part of the PI law grows by
@@ -254,37 +253,30 @@ thickness
 
     name = "lammps"
 
-    def __init__(self, position, radius, walls, *, density=2650.0, thickness=1.0,
-                 stiffness_mode="deformability", effective_modulus=1.0e8, kn=1.0e8,
-                 stiffness_ratio=4.0 / 3.0, friction=0.5, wall_friction=0.0, damping=0.7,
-                 gravity=0.0, safety_factor=0.5, dt=None, skin=None, servo_gain=0.5,
-                 servo_max_velocity=0.5, velocity=None, omega=None, parallel=None,
-                 servo_every=1, comm=None, kn_tolerance=0.01):
+    def __init__(self, position, radius, walls, params=None, *, velocity=None, omega=None,
+                 servo_every=1, comm=None, kn_tolerance=0.01, **changes):
+        prm = EngineParameters.given(params, **changes)
         pos, rad, wl = check_disks(position, radius, walls)
         n = pos.shape[0]
-        dt, tc, skin = check_parameters(
-            rad, density=density, thickness=thickness, stiffness_mode=stiffness_mode,
-            effective_modulus=effective_modulus, kn=kn, stiffness_ratio=stiffness_ratio,
-            friction=friction, wall_friction=wall_friction, damping=damping, gravity=gravity,
-            servo_gain=servo_gain, servo_max_velocity=servo_max_velocity,
-            safety_factor=safety_factor, dt=dt, skin=skin, source="LammpsEngine")
+        dt, tc, skin = check_parameters(rad, prm, source="LammpsEngine")
         if int(servo_every) != servo_every or servo_every < 1:
             raise InputError(f"must be a positive integer, got {servo_every!r}", "servo_every")
         if not (0.0 < kn_tolerance < 1.0):
             raise InputError(f"must be in (0, 1), got {kn_tolerance}", "kn_tolerance")
         vel = np.zeros((n, 2)) if velocity is None else np.array(velocity, np.float64).reshape(n, 2)
         om = np.zeros(n) if omega is None else np.array(omega, np.float64).reshape(n)
+        stiffness_mode = prm.stiffness_mode
+        # the names of the checkpoints' p_ entries (kept: a resumed run reads them)
         self._p = dict(
-            n=n, density=float(density), thickness=float(thickness),
-            mode=stiffness_mode, emod_t=float(effective_modulus) * float(thickness),
-            kn_const=float(kn), kappa=float(stiffness_ratio), friction=float(friction),
-            wall_friction=float(wall_friction), damping=float(damping), gravity=float(gravity),
-            dt=float(dt), critical_dt=tc, skin=skin, servo_gain=float(servo_gain),
-            servo_max_velocity=float(servo_max_velocity), servo_every=int(servo_every),
-            kn_tolerance=float(kn_tolerance))
+            n=n, density=prm.density, thickness=prm.thickness, mode=stiffness_mode,
+            emod_t=prm.effective_modulus * prm.thickness, kn_const=prm.kn,
+            kappa=prm.stiffness_ratio, friction=prm.friction, wall_friction=prm.wall_friction,
+            damping=prm.damping, gravity=prm.gravity, dt=float(dt), critical_dt=tc,
+            skin=skin, servo_gain=prm.servo_gain, servo_max_velocity=prm.servo_max_velocity,
+            servo_every=int(servo_every), kn_tolerance=float(kn_tolerance))
         self._init_python_side()
         self.radius = rad.copy()
-        self.mass = float(density) * math.pi * rad**2 * float(thickness)
+        self.mass = prm.density * math.pi * rad**2 * prm.thickness
         self.walls = wl.copy()
         self.wall_origin = wl.copy()
         if stiffness_mode == "deformability":
@@ -533,47 +525,27 @@ thickness
             self._callback_error = exc
 
     def _servo(self, step):
-        """The built-in engine's wall law after the forces of ``step``; plans the next steps."""
+        """The servo law (the built-in engine's function) after the forces of ``step``;
+        plans the next steps."""
         force, count = self._wall_sums()
         if step == self.servo_step:
             # LAMMPS's setup calls again at a step already done: repeat, do not add twice
-            vint = self.servo_vint_before.tolist()
+            vint = self.servo_vint_before.copy()
         else:
-            vint = self.wall_integral_velocity.tolist()
-            self.servo_vint_before = np.array(vint)
+            vint = self.wall_integral_velocity.copy()
+            self.servo_vint_before = vint.copy()
         self.servo_step = step
         p = self._p
-        k_every = p["servo_every"]
-        kw = self.kn_wall
-        walls = self._wall_position(step).tolist()
-        height, width = walls[3] - walls[2], walls[1] - walls[0]
-        vmax, gain, t, dt = p["servo_max_velocity"], p["servo_gain"], self.thickness, self.dt
-        # plain floats: numpy scalars would make this loop, run at every update, slow
-        modes, targets = self.wall_mode.tolist(), self.wall_target.tolist()
-        isteps, forces, counts = self.wall_integral_steps.tolist(), force.tolist(), count.tolist()
-        vel = [0.0] * 4
-        for w in range(4):
-            if modes[w] == 0:
-                vel[w] = targets[w]
-                continue
-            length = height if w < 2 else width
-            err = targets[w] - forces[w] / (length * t)
-            stiff = counts[w] * kw
-            if stiff > 0.0:
-                up = gain * length * t / (stiff * dt) * err
-                if isteps[w] > 0.0:
-                    vi = vint[w] + k_every * up / isteps[w]
-                    vint[w] = min(max(vi, -vmax), vmax)
-                u = up + vint[w]
-            else:
-                u = vmax if err > 0.0 else -vmax
-            u = min(max(u, -vmax), vmax)
-            # inward is +x for the left wall, -x for the right, +y bottom, -y top
-            vel[w] = u if w in (0, 2) else -u
-        self.wall_integral_velocity = np.array(vint)
+        stiffness = count * self.kn_wall
+        vel = np.empty(4)
+        K.servo_velocities(self._wall_position(step), self.wall_mode, self.wall_target,
+                           self.wall_integral_steps, vint, force, stiffness, self.thickness,
+                           self.dt, p["servo_gain"], p["servo_max_velocity"],
+                           float(p["servo_every"]), vel)
+        self.wall_integral_velocity = vint
         self.wall_force = force
-        self.wall_stiffness = count * kw
-        self._set_wall_velocity(vel, step)
+        self.wall_stiffness = stiffness
+        self._set_wall_velocity(vel.tolist(), step)
         # the run stops after this step at the earliest (fix halt acts at its end)
         self._plan_halt(step, step)
 
@@ -616,17 +588,8 @@ thickness
         The servo law is applied at once to the forces of the current state, so the walls'
         next step follows the new modes, as in the built-in engine.
         """
-        if len(modes) != 4 or len(targets) != 4:
-            raise InputError("need 4 modes and 4 targets (left, right, bottom, top)", "set_walls")
-        for m in modes:
-            if m not in ("velocity", "servo"):
-                raise InputError(f"wall mode must be 'velocity' or 'servo', got {m!r}", "set_walls")
-        steps = np.zeros(4) if integral_steps is None else np.array(integral_steps, np.float64)
-        if steps.shape != (4,) or np.any(steps < 0) or not np.all(np.isfinite(steps)):
-            raise InputError("need 4 non-negative integral times (steps)", "set_walls")
-        self.wall_mode = np.array([0 if m == "velocity" else 1 for m in modes], np.int64)
-        self.wall_target = np.array(targets, dtype=np.float64)
-        self.wall_integral_steps = steps
+        self.wall_mode, self.wall_target, self.wall_integral_steps = wall_settings(
+            modes, targets, integral_steps)
         self.wall_integral_velocity = np.zeros(4)
         # the decision for the next step, from the forces of this one
         self.servo_step = -1
@@ -785,8 +748,46 @@ thickness
             a = np_.extract_fix(f, _STYLE_ATOM, _TYPE_ARRAY) if nlocal else None
             wall.append(np.zeros((0, 3)) if a is None else np.array(a[:nlocal, :3]))
         ids, frc, tag, *wall = self._gather_local([ids, frc, tag, *wall])
-        pos, vel, om, rad = self.position, self.velocity, self.omega, self.radius
-        # disk-disk: i < j, touching (centre distance below the radius sum, as ours)
+        net = np.zeros((self.n, 2))
+        pairs, fn, fs, love, elastic, sum_fc = self._measure_pairs(ids, frc, mu, net)
+        rows = np.zeros((4, self.n, 3))
+        for w in range(4):
+            rows[w, tag - 1] = wall[w]
+        # the walls' terms go on the pairs' sums, in the order they always had
+        wpairs, wfn, wfs, wall_force, elastic, sum_fc = self._measure_walls(
+            rows, net, love, elastic, sum_fc)
+        net[:, 1] -= self.mass * self._p["gravity"]
+        vel, om, rad = self.velocity, self.omega, self.radius
+        inertia = 0.5 * self.mass * rad**2
+        kinetic = float(0.5 * np.sum(self.mass * np.sum(vel * vel, axis=1))
+                        + 0.5 * np.sum(inertia * om * om))
+        return Measurement.from_sums(
+            contacts=pairs, normal_force=fn, shear_force=fs, wall_contacts=wpairs,
+            wall_normal_force=wfn, wall_shear_force=wfs, wall_force=wall_force,
+            love_sum=love, kinetic_energy=kinetic, elastic_energy=elastic,
+            net_force_sum=float(np.sum(np.hypot(net[:, 0], net[:, 1]))),
+            contact_force_sum=sum_fc, walls=self.walls, thickness=self.thickness,
+            n=self.n)
+
+    def _measure_pairs(self, ids, frc, mu, net):
+        """The touching disk-disk pairs from LAMMPS's local computes (every rank's rows).
+
+        ``ids`` (K, 2) atom IDs and ``frc`` (K, 3) normal force and shear force vector of
+        each pair LAMMPS lists; adds the pairs' forces to ``net`` (N, 2).
+
+        Returns
+        -------
+        pairs : (M, 2) int64
+            i < j, touching (centre distance below the radius sum, as the built-in engine),
+            in ascending order.
+        fn, fs : (M,) float
+            Normal and shear force (fs along t = (-n_y, n_x), clipped to ``mu`` fn), N.
+        love : (2, 2) float
+            Their sum of l (x) f, N m.
+        elastic, sum_fc : float
+            Their spring energy (J) and sum of |contact force| (N).
+        """
+        pos, rad = self.position, self.radius
         i = ids[:, 0].astype(np.int64) - 1
         j = ids[:, 1].astype(np.int64) - 1
         swap = i > j
@@ -809,7 +810,6 @@ thickness
         # force of j on i, and the Love stress's branch from i to j (compression positive)
         fxi = -fn * nx - fs * ny
         fyi = -fn * ny + fs * nx
-        net = np.zeros((self.n, 2))
         np.add.at(net[:, 0], i, fxi)
         np.add.at(net[:, 1], i, fyi)
         np.add.at(net[:, 0], j, -fxi)
@@ -819,14 +819,34 @@ thickness
         ks = kn / self._p["kappa"]
         elastic = float(np.sum(0.5 * kn * ov * ov) + np.sum(0.5 * fs * fs / ks))
         sum_fc = float(np.sum(np.hypot(fn, fs)))
-        # disk-wall contacts from the wall fixes (force of the wall on the disk)
+        return np.stack([i, j], axis=1).astype(np.int64), fn, fs, love, elastic, sum_fc
+
+    def _measure_walls(self, rows, net, love, elastic, sum_fc):
+        """The disk-wall contacts from the wall fixes' contact arrays.
+
+        ``rows`` (4, N, 3): for wall w and disk i, whether it touches and the force of the
+        wall on the disk (x, y). Adds the contacts' forces to ``net`` (N, 2) and their
+        l (x) f to ``love`` (2, 2, N m; l from the centre to the wall), in place, and their
+        spring energy and |contact force| to ``elastic`` and ``sum_fc``.
+
+        Returns
+        -------
+        wpairs : (K, 2) int64
+            ``(particle, wall)`` in ascending order.
+        wfn, wfs : (K,) float
+            Normal and shear force, N (shear clipped to the wall friction).
+        wall_force : (4,) float
+            Normal force on each wall, N.
+        elastic, sum_fc : float
+            J and N, with the walls' terms.
+        """
+        rad = self.radius
+        kw = self.kn_wall
+        ksw = kw / self._p["kappa"]
         w_rows, w_fn, w_fs = [], [], []
         wall_force = np.zeros(4)
-        kw = self.kn_wall
-        idx = tag - 1
         for w in range(4):
-            a = np.zeros((self.n, 3))
-            a[idx] = wall[w]
+            a = rows[w]
             who = np.flatnonzero(a[:, 0] > 0.5)
             nwx, nwy = _WALL_NX[w], _WALL_NY[w]
             fx, fy = a[who, 1], a[who, 2]
@@ -843,7 +863,6 @@ thickness
             lx, ly = arm * nwx, arm * nwy
             love -= np.array([[np.sum(lx * fxi), np.sum(lx * fyi)],
                               [np.sum(ly * fxi), np.sum(ly * fyi)]])
-            ksw = kw / self._p["kappa"]
             elastic += float(np.sum(0.5 * kw * ovw * ovw) + np.sum(0.5 * fsw * fsw / ksw))
             sum_fc += float(np.sum(np.hypot(fnw, fsw)))
             wall_force[w] = float(np.sum(fnw))
@@ -853,27 +872,7 @@ thickness
         wpairs = np.concatenate(w_rows).astype(np.int64)
         wfn, wfs = np.concatenate(w_fn), np.concatenate(w_fs)
         order = np.lexsort((wpairs[:, 1], wpairs[:, 0]))
-        wpairs, wfn, wfs = wpairs[order], wfn[order], wfs[order]
-        net[:, 1] -= self.mass * self._p["gravity"]
-        inertia = 0.5 * self.mass * rad**2
-        kinetic = float(0.5 * np.sum(self.mass * np.sum(vel * vel, axis=1))
-                        + 0.5 * np.sum(inertia * om * om))
-        n_cont = i.size + wpairs.shape[0]
-        sum_net = float(np.sum(np.hypot(net[:, 0], net[:, 1])))
-        ratio = (sum_net / self.n) / (sum_fc / n_cont) if n_cont > 0 and sum_fc > 0 else math.inf
-        wl = self.walls
-        width, height = wl[1] - wl[0], wl[3] - wl[2]
-        lengths = np.array([height, height, width, width]) * self.thickness
-        love = love / (width * height * self.thickness)
-        love = 0.5 * (love + love.T)
-        pairs = np.stack([i, j], axis=1).astype(np.int64)
-        return Measurement(
-            contacts=pairs, normal_force=fn, shear_force=fs, wall_contacts=wpairs,
-            wall_normal_force=wfn, wall_shear_force=wfs, wall_force=wall_force,
-            wall_stress=wall_force / lengths, love=love, kinetic_energy=kinetic,
-            elastic_energy=elastic, unbalanced_ratio=float(ratio),
-            coordination_number=2.0 * pairs.shape[0] / self.n,
-            n_rattlers=int(rattler_mask(pairs, self.n).sum()))
+        return wpairs[order], wfn[order], wfs[order], wall_force, elastic, sum_fc
 
     # ------------------------------------------------------------------ checkpoints
     _ARRAYS = ("radius", "mass", "walls", "wall_origin", "wall_mode", "wall_target",
