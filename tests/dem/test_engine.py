@@ -332,3 +332,38 @@ def test_parameters_are_judged_as_the_configuration_judges_them():
             DEMSystem(pos, rad, walls, **kw)
         with pytest.raises(InputError, match=name):
             replace_values(get_preset("demo"), cfg)
+
+
+def test_engine_parameters_are_the_configuration_s():
+    """Every field but skin and dt is a configuration parameter, with its default; a
+    configuration's values reach the engine, the skin converted to metres."""
+    import dataclasses
+
+    from mesoloop.config import DEMConfig, replace_values
+    from mesoloop.dem import EngineParameters
+
+    default = DEMConfig()
+    p = EngineParameters()
+    named = [f for f in dataclasses.fields(EngineParameters) if "config" in f.metadata]
+    assert {f.name for f in dataclasses.fields(EngineParameters)} - {f.name for f in named} \
+        == {"skin", "dt"}
+    for f in named:
+        section, key = f.metadata["config"].split(".")
+        assert getattr(p, f.name) == getattr(getattr(default, section), key), f.name
+    cfg = replace_values(default, {"contact": {"friction": 0.3, "stiffness_mode": "constant"},
+                                   "servo": {"gain": 0.25}, "integration": {"skin": 0.5},
+                                   "damping": {"alpha": 0.1}})
+    q = EngineParameters.from_config(cfg)
+    assert (q.friction, q.stiffness_mode, q.servo_gain, q.damping) == (0.3, "constant", 0.25,
+                                                                        0.1)
+    assert q.skin == 0.5 * cfg.sample.d_min
+    s = DEMSystem([[0.0, 0.0], [2e-3, 0.0]], [R, R], [-0.01, 0.01, -0.01, 0.01], q)
+    assert (s.friction, s.mode, s.servo_gain, s.damping, s.skin) == (0.3, 1, 0.25, 0.1, q.skin)
+    # keywords replace fields of the parameters given; an unknown one is a TypeError
+    s = DEMSystem([[0.0, 0.0], [2e-3, 0.0]], [R, R], [-0.01, 0.01, -0.01, 0.01], q,
+                  friction=0.1)
+    assert (s.friction, s.servo_gain) == (0.1, 0.25)
+    with pytest.raises(TypeError, match="frictoin"):
+        DEMSystem([[0.0, 0.0], [2e-3, 0.0]], [R, R], [-0.01, 0.01, -0.01, 0.01], frictoin=0.1)
+    with pytest.raises(InputError, match="contact.friction"):
+        EngineParameters(friction=-1.0)
