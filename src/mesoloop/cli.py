@@ -513,7 +513,7 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
               help="Default: from the suffix of --out.")
 def export_cmd(sources, out, fmt):
     """Write snapshots (RUN/snapshots/NNNNN.npz, or RUN itself) for OVITO or ParaView."""
-    from .dem.export import export_series, export_snapshot
+    from .export import export_series, export_snapshot
 
     if out.lower().endswith(".pvd"):
         if fmt not in (None, "vtp"):

@@ -48,10 +48,10 @@ from ._parallel import default_jobs
 from ._progress import progress_bar, progress_write
 from .errors import InputError
 from .indexes import index_columns, loop_indexes
+from .rundir import list_snapshots  # noqa: F401  (its home is rundir; kept importable here)
 
 __all__ = ["METHODS", "STRAIN_SLACK", "StudyResult", "analyse_snapshot", "analyse_network",
-           "analyse_run",
-           "list_snapshots", "run_statistics", "run_study", "default_jobs"]
+           "analyse_run", "run_statistics", "run_study", "default_jobs"]
 
 METHODS = rundir.METHODS
 
@@ -148,37 +148,6 @@ def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=
         if loops_dir is not None:
             write_csv(Path(loops_dir) / f"{stem}_{rundir.IMAGE}.csv", t)
     return rows
-
-
-def list_snapshots(run_dir):
-    """The snapshot files of a run, in order.
-
-    ``snapshots/index.csv`` is the list where the run has one (a listed file that is gone
-    is an error, not a gap); a folder of snapshots made by hand has only the files.
-
-    Returns
-    -------
-    list of Path
-    """
-    run = Path(run_dir)
-    folder = run / rundir.SNAPSHOTS_DIR
-    index = run / rundir.SNAPSHOT_INDEX
-    if index.is_file():
-        from ._tables import read_table
-
-        frame = read_table(index, required=("file",), numeric=(), what="snapshot index")
-        paths = [folder / str(name) for name in frame["file"]]
-        missing = [p.name for p in paths if not p.is_file()]
-        if missing:
-            more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
-            raise InputError(f"lists {missing[0]}{more}, which is missing from "
-                             f"{folder}; the run is incomplete (restore the file or rerun "
-                             "the simulation)", index)
-        return paths
-    paths = sorted(folder.glob("*.npz"))
-    if not paths:
-        raise InputError(f"has no {rundir.SNAPSHOTS_DIR}/*.npz to analyse", run)
-    return paths
 
 
 def _source_stamp(path):

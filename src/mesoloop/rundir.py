@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _io
+from ._tables import read_table
 from .errors import InputError
 
 __all__ = [
@@ -40,8 +41,8 @@ __all__ = [
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
     "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS",
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
-    "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "RunLock", "clean_parts",
-    "check_new_run",
+    "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "read_snapshot_index",
+    "list_snapshots", "RunLock", "clean_parts", "check_new_run",
 ]
 
 # -- file names (relative to the run directory) ---------------------------------------------
@@ -273,6 +274,71 @@ def read_snapshot_arrays(path):
     arrays = _io.read_npz(path, "snapshot")
     _check_arrays(arrays, path)
     return arrays
+
+
+def read_snapshot_index(run_dir, numeric=()):
+    """The table of ``RUN/snapshots/index.csv``, every file it lists checked to be there.
+
+    Parameters
+    ----------
+    run_dir : path
+    numeric : sequence of str
+        Columns of :data:`SNAPSHOT_INDEX_COLUMNS` converted to finite float64 (those
+        present); the others as read.
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        One row per snapshot, in the run's order; None where the run has no index (a
+        folder of snapshots made by hand).
+
+    Raises
+    ------
+    InputError
+        The index is not a readable table with a ``file`` column, or a file it lists is
+        missing from ``snapshots/`` (the run is incomplete: an error, not a gap).
+    """
+    run = Path(run_dir)
+    index = run / SNAPSHOT_INDEX
+    if not index.is_file():
+        return None
+    frame = read_table(index, required=("file",), numeric=numeric, what="snapshot index")
+    folder = run / SNAPSHOTS_DIR
+    missing = [str(name) for name in frame["file"] if not (folder / str(name)).is_file()]
+    if missing:
+        more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+        raise InputError(f"lists {missing[0]}{more}, which is missing from {folder}; the "
+                         "run is incomplete (restore the file or rerun the simulation)",
+                         index)
+    return frame
+
+
+def list_snapshots(run_dir, *, empty_ok=False):
+    """The snapshot files of a run, in order.
+
+    ``snapshots/index.csv`` is the list where the run has one (see
+    :func:`read_snapshot_index`: a listed file that is gone is an error, not a gap); a
+    folder of snapshots made by hand has only the files, in the order of their names.
+
+    Parameters
+    ----------
+    run_dir : path
+    empty_ok : bool
+        Whether a run without snapshots gives an empty list (default: an error).
+
+    Returns
+    -------
+    list of Path
+    """
+    run = Path(run_dir)
+    folder = run / SNAPSHOTS_DIR
+    frame = read_snapshot_index(run)
+    if frame is not None:
+        return [folder / str(name) for name in frame["file"]]
+    paths = sorted(folder.glob("*.npz"))
+    if not paths and not empty_ok:
+        raise InputError(f"has no {SNAPSHOTS_DIR}/*.npz to analyse", run)
+    return paths
 
 
 # -- ownership ----------------------------------------------------------------------------

@@ -15,7 +15,8 @@ from click.testing import CliRunner
 from mesoloop import rundir
 from mesoloop.cli import main
 from mesoloop.config import load_config, preset, replace_values, save_config
-from mesoloop.dem import BlowUpError, export_snapshot, record_strains, run_biaxial
+from mesoloop.dem import BlowUpError, record_strains, run_biaxial
+from mesoloop.export import export_snapshot
 from mesoloop.errors import InputError
 
 TINY = {

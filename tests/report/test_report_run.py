@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from mesoloop import rundir
+from mesoloop.errors import InputError
 from mesoloop.config import preset, to_dict
 from mesoloop.report import write_report
 from mesoloop.report.summary import quasi_static_verdict
@@ -193,6 +194,20 @@ def test_disagreeing_loops_are_marked(small_run, tmp_path):
     same, other = "exact loops with one image loop of the same type", "... of another type"
     assert int(after[same]) == int(before[same]) - 1
     assert int(after[other]) == int(before[other]) + 1
+
+
+def test_a_listed_snapshot_that_is_gone_is_refused(small_run, tmp_path):
+    # the report lists the snapshots as analyse does: a gap in the run is an error, not
+    # a report of the snapshots that are left
+    run = tmp_path / "run"
+    shutil.copytree(small_run, run)
+    gone = sorted((run / rundir.SNAPSHOTS_DIR).glob("*.npz"))[1]
+    gone.unlink()
+    before = (run / rundir.REPORT).read_bytes()
+    with pytest.raises(InputError, match=rf"index.csv: lists {gone.name}, which is missing "
+                                         r"from .*the run is incomplete"):
+        write_report(run)
+    assert (run / rundir.REPORT).read_bytes() == before
 
 
 @pytest.mark.parametrize("bottom, love, word", [(0.5, 0.7, "far from quasi-static"),

@@ -2,14 +2,15 @@
 
 :class:`DEMSystem` is the engine (disks between four rigid walls, PFC's linear model with
 the deformability method, local damping, servo walls); :func:`run_biaxial` runs the paper's
-isotropic and biaxial stages on it and writes a run directory; :func:`export_snapshot`
-writes a snapshot for OVITO or ParaView. Importing this package compiles nothing: the
-kernels compile (and are cached on disk) at their first call.
+isotropic and biaxial stages on it and writes a run directory. Importing this package
+compiles nothing: the kernels compile (and are cached on disk) at their first call.
+
+Snapshots are written for OVITO or ParaView by :mod:`mesoloop.export` (formerly
+``mesoloop.dem.export``; it needs :mod:`mesoloop.network`, which the engine does not).
 """
 
 from .biaxial import HISTORY_COLUMNS, BiaxialResult, record_strains, run_biaxial, system_from_config
 from .engine import WALL_NAMES, BlowUpError, DEMSystem, Measurement, critical_time_step
-from .export import export_series, export_snapshot
 from .sample import make_sample
 
 __all__ = [
@@ -24,6 +25,4 @@ __all__ = [
     "system_from_config",
     "BiaxialResult",
     "HISTORY_COLUMNS",
-    "export_snapshot",
-    "export_series",
 ]

@@ -300,16 +300,19 @@ def _header(path):
 
 
 def _snapshot_files(run):
-    """``(stem, axial strain or NaN)`` of the run's snapshots, in order."""
-    index = run / rundir.SNAPSHOT_INDEX
-    folder = run / rundir.SNAPSHOTS_DIR
-    if index.is_file():
-        frame = read_table(index, required=("file",), numeric=("axial_strain",),
-                           what="snapshot index")
-        strain = frame["axial_strain"] if "axial_strain" in frame else [np.nan] * len(frame)
-        return [(Path(str(f)).stem, float(e)) for f, e in zip(frame["file"], strain)
-                if (folder / str(f)).is_file()]
-    return [(p.stem, np.nan) for p in sorted(folder.glob("*.npz"))]
+    """``(stem, axial strain or NaN)`` of the run's snapshots, in order.
+
+    The list is :func:`mesoloop.rundir.list_snapshots`: a file that ``snapshots/index.csv``
+    lists and that is gone is the same error here as in ``analyse`` (a report drawn from
+    the snapshots that are left would show another run than the one indexed).
+    """
+    paths = rundir.list_snapshots(run, empty_ok=True)
+    index = rundir.read_snapshot_index(run, numeric=("axial_strain",))
+    if index is not None and "axial_strain" in index:
+        strain = index["axial_strain"].tolist()
+    else:
+        strain = [np.nan] * len(paths)
+    return [(p.stem, float(e)) for p, e in zip(paths, strain)]
 
 
 def _loops_table(run, stem, source, required):

@@ -6,7 +6,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from mesoloop.dem.export import export_series, export_snapshot, loop_type_code
+from mesoloop.export import export_series, export_snapshot, loop_type_code
 from mesoloop.errors import InputError
 from mesoloop.network import find_loops, read_snapshot
 from mesoloop.rundir import write_snapshot

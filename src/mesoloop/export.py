@@ -1,5 +1,8 @@
 """Snapshots written for OVITO and ParaView: LAMMPS dump text, legacy VTK and VTK XML.
 
+(Formerly ``mesoloop.dem.export``: it reads the snapshots as networks, so it sits above
+both :mod:`mesoloop.dem` and :mod:`mesoloop.network`, and the engine never loads it.)
+
 The VTK XML output (``.vtp`` PolyData, ASCII, every float written with the digits that
 read back to the same double) is two files per snapshot:
 
@@ -26,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _io
-from ..errors import InputError
-from ..rundir import read_snapshot_arrays
+from . import _io
+from .errors import InputError
+from .network import find_loops, read_snapshot
+from .rundir import list_snapshots, read_snapshot_arrays
 
 __all__ = ["export_series", "export_snapshot", "loop_type_code"]
 
@@ -168,8 +172,6 @@ def _network_vtp(net):
 
 
 def _loops_vtp(net):
-    from ..network import find_loops
-
     loops = find_loops(net)
     # each loop's corners walked along its branches (the minimum image in a periodic
     # cell), so that a loop across the boundary stays one polygon
@@ -189,15 +191,8 @@ def _loops_vtp(net):
                       ("area", loops.area)])
 
 
-def _snapshot_network(path):
-    """A snapshot as a network (with its periodic cell, where it has one)."""
-    from ..network import read_snapshot
-
-    return read_snapshot(path)
-
-
 def _vtp_pair(path):
-    net = _snapshot_network(path)
+    net = read_snapshot(path)  # with its periodic cell, where it has one
     return _network_vtp(net), _loops_vtp(net)
 
 
@@ -259,8 +254,6 @@ def _snapshot_list(snapshots):
     if isinstance(snapshots, (str, Path)):
         text = str(snapshots)
         if Path(text).is_dir():
-            from ..pipeline import list_snapshots
-
             return list_snapshots(text)
         if has_magic(text):
             found = sorted(Path(p) for p in glob(text))
