@@ -119,3 +119,50 @@ def test_lifetimes():
     assert bool(long["from_start"]) and not bool(long["to_end"])
     last = life[life["first"] == 3].iloc[0]
     assert last["type"] == "L4" and bool(last["to_end"])
+
+
+def test_dangling_particle_closing_a_loop_splits_it():
+    # particle 4 hangs inside the square by one contact (on no loop walk); a second contact
+    # divides the square: a split, not a loop born from the outside
+    xy = np.array([[0, 0], [2, 0], [2, 2], [0, 2], [1, 1]], float)
+    ring = [[0, 1], [1, 2], [2, 3], [3, 0]]
+    a, net_a = _loops(xy, ring + [[0, 4]])
+    b, net_b = _loops(xy, ring + [[0, 4], [4, 2]])
+    tr = track_loops(a, b, net_a.contacts, net_b.contacts)
+    assert tr.counts["split"] == 1 and tr.counts["born"] == 0 and tr.counts["gone"] == 0
+    assert tr.matrix[1].tolist() == [0, 2, 0, 0]  # L4 -> two L4 (0-1-2-4, 0-4-2-3)
+
+
+def _datasim_frames(shared_dir, tmp_path):
+    import os
+
+    from mesoloop.network import read_rigidlibrary
+
+    src = shared_dir / "data" / "rigidlibrary" / "DataSimSeries"
+    if not src.is_dir():
+        pytest.skip(f"{src} is absent")
+    nets = []
+    for k in range(5000, 5011):
+        f = tmp_path / str(k)
+        f.mkdir()
+        for name in (f"PosVel{k}.dat", f"Contact{k}.dat", "Parameters_final.dat",
+                     "posinit.dat"):
+            os.symlink(src / name, f / name)  # one frame a folder, the data not copied
+        nets.append(read_rigidlibrary(f))
+    return nets
+
+
+@pytest.mark.shared
+def test_rigidlibrary_sheared_series_balance(shared_dir, tmp_path):
+    nets = _datasim_frames(shared_dir, tmp_path)
+    loops = [find_loops(n) for n in nets]
+    total = np.zeros((4, 4), int)
+    for k in range(1, len(nets)):
+        tr = track_loops(loops[k - 1], loops[k], nets[k - 1].contacts, nets[k].contacts)
+        assert tr.balance_holds
+        assert tr.n_before == len(loops[k - 1]) and tr.n_after == len(loops[k])
+        # a torus has no outside: nothing is born or gone, only merged and split
+        assert tr.counts["born"] == tr.counts["gone"] == 0
+        assert tr.counts["kept"] >= len(loops[k]) - 10
+        total += tr.matrix
+    assert np.trace(total) > 0.98 * total.sum()

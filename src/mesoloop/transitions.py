@@ -249,22 +249,37 @@ def track_loops(loops_a, loops_b, contacts_a=None, contacts_b=None, *, check=Tru
     gained = np.setdiff1d(cb, ca, assume_unique=True)
     common = np.intersect1d(ca, cb, assume_unique=True)
 
-    def both_ways(keys):
+    def sides(keys_sorted, faces_sorted, keys, outside):
+        """The loops on either side of each contact, and whether it is dangling.
+
+        A branch on no loop walk has the outside on that side when its reverse is on a
+        loop; when neither direction is, the contact dangles (into a loop or the outside:
+        the walks do not say which) and has the same region on both sides.
+        """
         lo, hi = keys // n, keys % n
-        return lo * n + hi, hi * n + lo
+        s1 = _face_of(keys_sorted, faces_sorted, lo * n + hi, -1)
+        s2 = _face_of(keys_sorted, faces_sorted, hi * n + lo, -1)
+        dangling = (s1 < 0) & (s2 < 0)
+        return np.where(s1 < 0, outside, s1), np.where(s2 < 0, outside, s2), dangling
 
     # nodes: loops before 0..la-1, outside la; loops after la+1 .. la+lb, outside la+lb+1
     shift = la + 1
     edges = [np.array([[out_a, shift + out_b]])]
-    f1, f2 = both_ways(lost)
-    edges.append(np.column_stack([_face_of(ka_s, fa_s, f1, out_a),
-                                  _face_of(ka_s, fa_s, f2, out_a)]))
-    g1, g2 = both_ways(gained)
-    edges.append(shift + np.column_stack([_face_of(kb_s, fb_s, g1, out_b),
-                                          _face_of(kb_s, fb_s, g2, out_b)]))
-    for d in both_ways(common):
-        edges.append(np.column_stack([_face_of(ka_s, fa_s, d, out_a),
-                                      shift + _face_of(kb_s, fb_s, d, out_b)]))
+    x1, x2, dx = sides(ka_s, fa_s, lost, out_a)
+    edges.append(np.column_stack([x1, x2])[~dx])  # a contact lost joins its two loops
+    y1, y2, dy = sides(kb_s, fb_s, gained, out_b)
+    edges.append(shift + np.column_stack([y1, y2])[~dy])  # a contact gained divided one
+    x1, x2, dx = sides(ka_s, fa_s, common, out_a)
+    y1, y2, dy = sides(kb_s, fb_s, common, out_b)
+    both = ~dx & ~dy
+    # a branch of the common network has one loop of it on its left: the loop before and
+    # the loop after there are parts of it
+    edges.append(np.column_stack([x1, shift + y1])[both])
+    edges.append(np.column_stack([x2, shift + y2])[both])
+    # a contact that dangles on one side dangles in the common network: its two sides on
+    # the other side are parts of one loop of it
+    edges.append(shift + np.column_stack([y1, y2])[dx & ~dy])
+    edges.append(np.column_stack([x1, x2])[dy & ~dx])
     e = np.vstack(edges)
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
