@@ -9,7 +9,6 @@ can: a checkpoint, the table of the images done). Anything else escaping is a bu
 mesoloop and keeps its traceback.
 """
 
-import os
 import signal
 import sys
 
@@ -85,12 +84,6 @@ def main():
     image     contact-network images -> loops by the Q-Y technique
     stats     table of indexes -> Pearson, PCA/varimax, regression
     """
-    # numba's threads: OpenMP before TBB, the layer numba would pick first. On 2 cores
-    # shared with other work the engine ran at 805 steps/s on OpenMP against 511 on TBB
-    # (10,000 disks), and TBB's workers once fell to 12 steps/s after contention and
-    # spun at exit. Read when numba is imported (the commands import it later); a user's
-    # own setting wins, and numba falls back to the next layer where one is missing.
-    os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp tbb workqueue")
 
 
 # ---------------------------------------------------------------------------------------

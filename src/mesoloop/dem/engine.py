@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from .. import _threads
 from ..config import IntegrationConfig, ProtocolConfig, check_value, spec_of
 from ..errors import InputError
 from . import _kernels as K
@@ -287,6 +288,8 @@ class DEMSystem(Engine):
         size = max(cell, math.sqrt((hi[0] - lo[0]) * (hi[1] - lo[1]) / (4.0 * self.n + 16)))
         ncx = max(1, int(math.ceil((hi[0] - lo[0]) / size)))
         ncy = max(1, int(math.ceil((hi[1] - lo[1]) / size)))
+        if self.parallel:
+            _threads.prefer_openmp()
         nb_start, nb_j = K.build_pairs(pos, self.radius, lo[0], lo[1], size, ncx, ncy, self.skin,
                                        self.parallel)
         shear = np.empty(nb_j.shape[0])
@@ -374,6 +377,8 @@ class DEMSystem(Engine):
         or :func:`_kernels.fire_steps`) until ``n_steps`` are done or it reports the
         height; rebuild the lists when it asks. Returns the steps done."""
         mu = self.friction if friction is None else float(friction)
+        if self.parallel:
+            _threads.prefer_openmp()
         done = 0
         while done < n_steps:
             if self.needs_rebuild:

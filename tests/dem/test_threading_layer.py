@@ -1,0 +1,103 @@
+"""numba's threading layer: OpenMP first, set where the engine first needs its threads.
+
+A run from Python (no command line) gets OpenMP where it loads; a user's own choice (the
+environment, or ``numba.config`` set before) wins; importing mesoloop changes nothing.
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from mesoloop import _threads
+
+NUMBA_DEFAULT = ["tbb", "omp", "workqueue"]
+
+RUN = textwrap.dedent("""
+    import os, sys
+    import numba
+    import mesoloop, mesoloop.cli, mesoloop.dem
+    from mesoloop.dem import DEMSystem
+    # nothing changed by importing mesoloop
+    print(list(numba.config.THREADING_LAYER_PRIORITY),
+          sorted(k for k in os.environ if k.startswith("NUMBA_THREADING")))
+    exec(sys.argv[1])  # what the user does before the run
+    s = DEMSystem([[0.0, 0.0], [2.1e-3, 0.0]], [1e-3, 1e-3], [-0.01, 0.01, -0.01, 0.01],
+                  parallel=True)
+    s.run(2)
+    print(numba.threading_layer(), list(numba.config.THREADING_LAYER_PRIORITY))
+""")
+
+
+def _run(user=""):
+    environ = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    out = subprocess.run([sys.executable, "-c", RUN, user], env=environ, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    first, layer = out.stdout.strip().splitlines()[-2:]
+    return first, layer
+
+
+def _openmp_loads():
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _openmp_loads(), reason="numba's OpenMP layer does not load here")
+def test_a_python_run_gets_openmp_and_a_user_setting_wins():
+    first, layer = _run()
+    assert first == f"{NUMBA_DEFAULT} []"
+    # asked for by the engine (where TBB is missing numba would take OpenMP anyway)
+    assert layer == "omp ['omp', 'tbb', 'workqueue']"
+    # the user's numba.config, set before the run (the environment: the test below)
+    assert _run("numba.config.THREADING_LAYER_PRIORITY = ['workqueue', 'omp', 'tbb']")[1] \
+        == "workqueue ['workqueue', 'omp', 'tbb']"
+
+
+@pytest.fixture
+def fresh(monkeypatch):
+    """numba's configuration as a process that has not started its threads has it."""
+    from numba.core import config
+    from numba.np.ufunc import parallel
+
+    monkeypatch.setattr(_threads, "_asked", False)
+    monkeypatch.setattr(parallel, "_is_initialized", False)
+    monkeypatch.setattr(config, "THREADING_LAYER", "default")
+    monkeypatch.setattr(config, "THREADING_LAYER_PRIORITY", list(NUMBA_DEFAULT))
+    monkeypatch.delenv("NUMBA_THREADING_LAYER", raising=False)
+    monkeypatch.delenv("NUMBA_THREADING_LAYER_PRIORITY", raising=False)
+    return config
+
+
+def test_openmp_is_put_first_once(fresh):
+    assert _threads.prefer_openmp()
+    assert fresh.THREADING_LAYER_PRIORITY == ["omp", "tbb", "workqueue"]
+    # once: a later change by the user is not undone
+    fresh.THREADING_LAYER_PRIORITY = list(NUMBA_DEFAULT)
+    assert not _threads.prefer_openmp()
+    assert fresh.THREADING_LAYER_PRIORITY == NUMBA_DEFAULT
+
+
+@pytest.mark.parametrize("user", ["env layer", "env priority", "config layer",
+                                  "config priority", "threads running"])
+def test_a_user_setting_wins(fresh, monkeypatch, user):
+    from numba.np.ufunc import parallel
+
+    if user == "env layer":
+        monkeypatch.setenv("NUMBA_THREADING_LAYER", "tbb")
+    elif user == "env priority":
+        monkeypatch.setenv("NUMBA_THREADING_LAYER_PRIORITY", "tbb omp workqueue")
+    elif user == "config layer":
+        monkeypatch.setattr(fresh, "THREADING_LAYER", "workqueue")
+    elif user == "config priority":
+        monkeypatch.setattr(fresh, "THREADING_LAYER_PRIORITY", ["workqueue", "tbb", "omp"])
+    else:
+        monkeypatch.setattr(parallel, "_is_initialized", True)
+    before = list(fresh.THREADING_LAYER_PRIORITY)
+    assert not _threads.prefer_openmp()
+    assert fresh.THREADING_LAYER_PRIORITY == before
