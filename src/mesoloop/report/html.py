@@ -21,6 +21,7 @@ import pandas as pd
 from .. import rundir
 from .._io import atomic_path, write_bytes
 from .._tables import read_table
+from ..config import read_analysis
 from ..errors import InputError
 from . import figures, summary
 
@@ -300,16 +301,19 @@ def _header(path):
 
 
 def _snapshot_files(run):
-    """``(stem, axial strain or NaN)`` of the run's snapshots, in order."""
-    index = run / rundir.SNAPSHOT_INDEX
-    folder = run / rundir.SNAPSHOTS_DIR
-    if index.is_file():
-        frame = read_table(index, required=("file",), numeric=("axial_strain",),
-                           what="snapshot index")
-        strain = frame["axial_strain"] if "axial_strain" in frame else [np.nan] * len(frame)
-        return [(Path(str(f)).stem, float(e)) for f, e in zip(frame["file"], strain)
-                if (folder / str(f)).is_file()]
-    return [(p.stem, np.nan) for p in sorted(folder.glob("*.npz"))]
+    """``(stem, axial strain or NaN)`` of the run's snapshots, in order.
+
+    The list is :func:`mesoloop.rundir.list_snapshots`: a file that ``snapshots/index.csv``
+    lists and that is gone is the same error here as in ``analyse`` (a report drawn from
+    the snapshots that are left would show another run than the one indexed).
+    """
+    paths = rundir.list_snapshots(run, empty_ok=True)
+    index = rundir.read_snapshot_index(run, numeric=("axial_strain",))
+    if index is not None and "axial_strain" in index:
+        strain = index["axial_strain"].tolist()
+    else:
+        strain = [np.nan] * len(paths)
+    return [(p.stem, float(e)) for p, e in zip(paths, strain)]
 
 
 def _loops_table(run, stem, source, required):
@@ -669,7 +673,8 @@ def write_report(run_dir, *, method=None, partial=False):
     run_dir : path
     method : str, optional
         Which method's indexes to plot in Figures 12-15 and Table 2 (default: the one the
-        statistics used, else ``image``, else the first in the table).
+        statistics used, else the run's ``analysis.method``; ``"auto"`` is
+        :func:`mesoloop.rundir.default_method`: ``image``, else ``graph_junctions``).
     partial : bool
         Draw the page without ``indexes.csv``.
 
@@ -698,10 +703,11 @@ def write_report(run_dir, *, method=None, partial=False):
                          f"figure; analyse the run first (mesoloop analyse {run})", run)
     if method is None and pca is not None:
         method = (pca.get("provenance", {}).get("parameters", {}) or {}).get("method")
+    if method is None:
+        method = read_analysis(run).method
     if indexes is not None and "method" in indexes:
         methods = list(dict.fromkeys(indexes["method"]))
-        method = method if method in methods else (rundir.IMAGE if rundir.IMAGE in methods
-                                                   else methods[0])
+        method = method if method in methods else rundir.default_method(methods)
         sel = indexes[indexes["method"] == method].sort_values("axial_strain")
     else:
         sel = indexes
