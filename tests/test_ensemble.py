@@ -1,7 +1,8 @@
 """``mesoloop ensemble``: members, failures, resumption, parallelism and the aggregation.
 
-The members are tiny studies (60 disks to 1.2 % axial strain, no images) so that a member
-takes seconds; one ensemble (two seeds and a sweep with an impossible value) is shared.
+The members are tiny studies (60 disks to 1.2 % axial strain, no images, no report page of
+their own) so that a member takes seconds; one ensemble (two seeds and a sweep with an
+impossible value) is shared.
 """
 
 import json
@@ -26,7 +27,7 @@ from mesoloop.ensemble import (BOOTSTRAP_SEED, EXIT_SOME_FAILED, N_RESAMPLES, pa
 SRC = Path(__file__).resolve().parents[1] / "src"
 TINY = ["--preset", "demo", "--set", "sample.n_particles=60", "--set",
         "protocol.growth_steps=2000", "--set", "protocol.max_axial_strain=0.012",
-        "--no-images", "--no-progress"]
+        "--no-images", "--no-member-reports", "--no-progress"]
 #: Two seeds of friction 0.5; friction -1 is refused by the configuration.
 ARGS = [*TINY, "--seeds", "2", "--sweep", "contact.friction=0.5,-1"]
 GOOD = ["contact.friction=0.5,seed=0", "contact.friction=0.5,seed=1"]
@@ -100,7 +101,7 @@ def test_members_failures_and_tables(ens):
     for name in GOOD:
         run = ens / "members" / name
         for f in ("config.toml", "history.csv", "indexes.csv", "stats/pca.json",
-                  "report.html", "checkpoint/state.npz"):
+                  "stats/regression.json", "checkpoint/state.npz"):
             assert (run / f).is_file(), (name, f)
     long = pd.read_csv(ens / "indexes.csv", dtype={"snapshot": str})
     assert list(long.columns[:3]) == ["member", "contact.friction", "seed"]
@@ -217,7 +218,7 @@ def test_sigkill_in_the_second_member_then_carry_on(ens, tmp_path):
     deadline = time.monotonic() + 300
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if (second / rundir.CHECKPOINT).is_file():
+            if (second / rundir.CONFIG).is_file():  # its simulation has started
                 break
             time.sleep(0.02)
         assert proc.poll() is None, "the ensemble ended before its second member ran"
@@ -226,9 +227,9 @@ def test_sigkill_in_the_second_member_then_carry_on(ens, tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert not (second / rundir.REPORT).exists()
+    assert not (second / rundir.PCA).exists()
     first = _stamps(out / "members" / GOOD[0])
-    assert "report.html" in first
+    assert "stats/pca.json" in first
     res = CliRunner().invoke(main, ["ensemble", *ARGS, "--jobs", "1", "-o", str(out)])
     assert res.exit_code == EXIT_SOME_FAILED, res.output
     assert _stamps(out / "members" / GOOD[0]) == first

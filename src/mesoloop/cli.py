@@ -724,8 +724,11 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
 @click.option("--sweep", "sweeps", multiple=True, metavar="SECTION.KEY=V1,V2,...",
               help="Sweep a parameter (repeatable): the members are the product of the "
                    "seeds and every swept value.")
-@click.option("--images/--no-images", default=True, show_default=True,
-              help="Members also recognise their loops from rendered images.")
+@click.option("--images/--no-images", default=None,
+              help="Members also recognise their loops from rendered images "
+                   "(analysis.images; default: yes).")
+@click.option("--member-reports/--no-member-reports", default=True, show_default=True,
+              help="Each member writes its own report.html.")
 @click.option("--retry-failed", is_flag=True, help="Run the failed members again.")
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=1, show_default=True,
               help="Members at a time, in processes, each on cores/N engine threads.")
@@ -733,8 +736,8 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
               help="Send the members to this dask.distributed scheduler (mesoloop[dask]); "
                    "the folder must be shared with the workers.")
 @_progress_option
-def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, retry_failed,
-                 jobs, dask_address, progress):
+def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, member_reports,
+                 retry_failed, jobs, dask_address, progress):
     """Many studies: members = seeds x swept values, each a run directory
     (OUT/members/NAME/), then their bands, statistics, claims and OUT/report.html.
 
@@ -747,12 +750,14 @@ def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, ret
     from .ensemble import (ENSEMBLE_FILE, EXIT_SOME_FAILED, ensemble_spec, parse_seeds,
                            run_ensemble)
 
-    given = preset_name or config_file or sets or seeds or sweeps
+    given = preset_name or config_file or sets or seeds or sweeps or images is not None
     if given or not (Path(out) / ENSEMBLE_FILE).is_file():
         from .config import resolve_config
 
+        analysis = _analysis(None, config_file, sets, **{"--images": ("images", images)})
         spec = ensemble_spec(resolve_config(preset_name, config_file, None, sets),
-                             parse_seeds(seeds or "1"), sweeps, images=images)
+                             parse_seeds(seeds or "1"), sweeps, analysis=analysis,
+                             member_reports=member_reports)
     else:
         spec = None  # carry on with the folder's own member set
     res = run_ensemble(out, spec, jobs=jobs, dask=dask_address, progress=progress,

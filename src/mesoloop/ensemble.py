@@ -90,10 +90,6 @@ BOOTSTRAP_SEED = 20240617
 #: this (records are taken at the first step past each mark, a few 1e-6 beyond it).
 GRID = 1e-4
 
-#: The hardening rows the statistics use (as :func:`mesoloop.pipeline.run_statistics`).
-STATS_MAX_STRAIN = 0.02
-N_COMPONENTS = 3
-
 
 # ---------------------------------------------------------------------------------------
 # the member set
@@ -174,39 +170,55 @@ class EnsembleSpec:
     Attributes
     ----------
     base : dict
-        The base parameters, ``{section: {key: value}}`` (:func:`mesoloop.config.to_dict`).
+        The base parameters of the simulation, ``{section: {key: value}}``
+        (:func:`mesoloop.config.to_dict`).
+    analysis : dict
+        The base parameters of the analysis (the fields of
+        :class:`mesoloop.config.AnalysisConfig`); they also set the ensemble's statistics.
     seeds : tuple of int
         Values of ``sample.seed``.
     sweeps : tuple of (str, tuple)
-        ``(section.key, values)`` per swept parameter, in order.
-    images : bool
-        Whether members also recognise their loops from rendered images.
+        ``(section.key, values)`` per swept parameter, in order (``analysis.KEY`` too).
+    member_reports : bool
+        Whether each member writes its own ``report.html`` (the default; without, a member
+        is a complete study but for its page).
     """
 
     base: dict
+    analysis: dict
     seeds: tuple
     sweeps: tuple = ()
-    images: bool = True
+    member_reports: bool = True
 
     @property
     def sweep_keys(self):
         return [k for k, _ in self.sweeps]
 
+    def configs(self):
+        """The base :class:`~mesoloop.config.DEMConfig` and
+        :class:`~mesoloop.config.AnalysisConfig`."""
+        from .config import AnalysisConfig, DEMConfig, replace_analysis, replace_values
+
+        return (replace_values(DEMConfig(), self.base, source=ENSEMBLE_FILE),
+                replace_analysis(AnalysisConfig(), self.analysis, source=ENSEMBLE_FILE))
+
     def to_toml(self):
-        from .config import DEMConfig, _toml_value, replace_values, to_toml
+        from .config import _toml_value, analysis_toml, to_toml
 
         lines = ["# mesoloop ensemble: the base parameters, the seeds and the sweeps",
                  "[ensemble]", f"seeds = [{', '.join(map(str, self.seeds))}]",
-                 f"images = {'true' if self.images else 'false'}", "", "[ensemble.sweeps]"]
+                 f"member_reports = {'true' if self.member_reports else 'false'}", "",
+                 "[ensemble.sweeps]"]
         for key, values in self.sweeps:
             lines.append(f'"{key}" = [' + ", ".join(_toml_value(v) for v in values) + "]")
         lines.append("")
-        cfg = replace_values(DEMConfig(), self.base, source=ENSEMBLE_FILE)
+        cfg, ana = self.configs()
         lines.append(to_toml(cfg, header="the base parameters of every member"))
+        lines.append(analysis_toml(ana))
         return "\n".join(lines)
 
 
-def ensemble_spec(base, seeds, sweeps=(), images=True):
+def ensemble_spec(base, seeds, sweeps=(), analysis=None, member_reports=True):
     """An :class:`EnsembleSpec` from a base configuration.
 
     Parameters
@@ -217,13 +229,17 @@ def ensemble_spec(base, seeds, sweeps=(), images=True):
         The seeds, or their text for :func:`parse_seeds`.
     sweeps : sequence of str or (str, sequence)
         ``"section.key=V1,V2"`` items (:func:`parse_sweep`) or ``(key, values)``.
-    images : bool
+    analysis : AnalysisConfig, optional
+        From :func:`mesoloop.config.resolve_analysis` (default: the defaults).
+    member_reports : bool
 
     Returns
     -------
     EnsembleSpec
     """
-    from .config import to_dict
+    import dataclasses
+
+    from .config import AnalysisConfig, to_dict
 
     if isinstance(seeds, str):
         seeds = parse_seeds(seeds)
@@ -236,20 +252,31 @@ def ensemble_spec(base, seeds, sweeps=(), images=True):
     seeds = tuple(int(s) for s in seeds)
     if not seeds or len(set(seeds)) != len(seeds):
         raise InputError("needs at least one seed and no seed twice", "--seeds")
-    return EnsembleSpec(to_dict(base), seeds, tuple(parsed), bool(images))
+    analysis = dataclasses.asdict(analysis or AnalysisConfig())
+    return EnsembleSpec(to_dict(base), analysis, seeds, tuple(parsed), bool(member_reports))
 
 
 def read_spec(ens_dir):
     """The :class:`EnsembleSpec` of ``ENS/ensemble.toml``."""
+    import dataclasses
+
+    from .config import (ANALYSIS, AnalysisConfig, DEMConfig, replace_analysis,
+                         replace_values, to_dict)
+
     path = Path(ens_dir) / ENSEMBLE_FILE
     try:
         data = tomllib.loads(path.read_text())
         head = data.pop("ensemble")
+        ana = data.pop(ANALYSIS, {})
         sweeps = tuple((k, tuple(v)) for k, v in head.get("sweeps", {}).items())
-        return EnsembleSpec(data, tuple(int(s) for s in head["seeds"]), sweeps,
-                            bool(head.get("images", True)))
+        seeds = tuple(int(s) for s in head["seeds"])
+        reports = bool(head.get("member_reports", True))
     except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"is not an ensemble file ({exc})", path) from None
+    # through the configuration's own reader, so that values compare as a new spec's
+    base = to_dict(replace_values(DEMConfig(), data, source=str(path)))
+    ana = dataclasses.asdict(replace_analysis(AnalysisConfig(), ana, source=str(path)))
+    return EnsembleSpec(base, ana, seeds, sweeps, reports)
 
 
 @dataclass
@@ -264,6 +291,7 @@ class Member:
         The swept values and ``seed``.
     config : DEMConfig or None
         None when the configuration refuses the member's values.
+    analysis : AnalysisConfig or None
     error : str or None
         Why, in one line.
     """
@@ -271,6 +299,7 @@ class Member:
     name: str
     values: dict
     config: object = None
+    analysis: object = None
     error: str = None
 
 
@@ -281,9 +310,9 @@ def members_of(spec):
     -------
     list of Member
     """
-    from .config import DEMConfig, replace_values
+    from .config import ANALYSIS, replace_analysis, replace_values
 
-    base = replace_values(DEMConfig(), spec.base, source=ENSEMBLE_FILE)
+    base, base_analysis = spec.configs()
     out = []
     grids = [values for _, values in spec.sweeps]
     for combo in itertools.product(*grids):
@@ -295,11 +324,13 @@ def members_of(spec):
             for k, v in zip(spec.sweep_keys, combo):
                 sec, _, key = k.partition(".")
                 changes.setdefault(sec, {})[key] = v
+            ana_changes = changes.pop(ANALYSIS, {})
             try:
                 cfg = replace_values(base, changes, source=f"member {name}")
-                out.append(Member(name, values, cfg))
+                ana = replace_analysis(base_analysis, ana_changes, source=f"member {name}")
+                out.append(Member(name, values, cfg, ana))
             except InputError as exc:
-                out.append(Member(name, values, None, exc.reason))
+                out.append(Member(name, values, None, None, exc.reason))
     return out
 
 
@@ -311,10 +342,11 @@ def _difference(old, new):
         def show(s):
             return "; ".join(f"{k}={','.join(map(_text, v))}" for k, v in s) or "none"
         return f"sweeps {show(new.sweeps)} here, {show(old.sweeps)} in it"
-    if old.images != new.images:
-        return f"images {new.images} here, {old.images} in it"
-    for sec in sorted(set(old.base) | set(new.base)):
-        a, b = old.base.get(sec, {}), new.base.get(sec, {})
+    if old.member_reports != new.member_reports:
+        return f"member reports {new.member_reports} here, {old.member_reports} in it"
+    both = ({**old.base, "analysis": old.analysis}, {**new.base, "analysis": new.analysis})
+    for sec in sorted(set(both[0]) | set(both[1])):
+        a, b = both[0].get(sec, {}), both[1].get(sec, {})
         for key in sorted(set(a) | set(b)):
             if a.get(key) != b.get(key):
                 return f"{sec}.{key} = {b.get(key)!r} here, {a.get(key)!r} in it"
@@ -340,22 +372,25 @@ def _set_threads(threads):
     numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
 
 
-def _member_task(ens, name, config_dict, images, threads, analysis_jobs):
+def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysis_jobs):
     """Run one member to its report (worker side): ``(name, status, reason, info)``."""
-    from .config import DEMConfig, replace_values
+    from .config import AnalysisConfig, DEMConfig, replace_analysis, replace_values
     from .pipeline import run_study
 
     t0 = time.perf_counter()
     _set_threads(threads)
     run = Path(ens) / MEMBERS_DIR / name
-    resume = (run / rundir.CHECKPOINT).is_file()
-    if run.is_dir() and not resume and not (run / rundir.CONFIG).exists():
-        # killed before its first checkpoint: nothing of it to keep (the folder is ours)
+    resume = (run / rundir.CHECKPOINT).is_file() and (run / rundir.CONFIG).is_file()
+    if run.is_dir() and not resume:
+        # killed before its start was written (the first checkpoint and config.toml, one
+        # after the other): nothing of it to keep, and starting again gives the bytes of
+        # an uninterrupted member (the folder is the ensemble's)
         shutil.rmtree(run)
     try:
         config = None if resume else replace_values(DEMConfig(), config_dict, source=name)
-        res = run_study(config, run, resume=resume, images=images, jobs=analysis_jobs,
-                        progress=False)
+        analysis = replace_analysis(AnalysisConfig(), analysis_dict, source=name)
+        res = run_study(config, run, resume=resume, analysis=analysis, jobs=analysis_jobs,
+                        progress=False, report=report)
     except (InputError, BlowUpError) as exc:
         return name, "failed", " ".join(str(exc).split()), {
             "wall_time_s": round(time.perf_counter() - t0, 3)}
@@ -378,9 +413,11 @@ def _member_info(run, wall=None):
     return info
 
 
-def _finished(run):
-    """A member whose study is complete: its report is written last."""
-    return (run / rundir.REPORT).is_file() and (run / rundir.INDEXES).is_file()
+def _finished(run, report=True):
+    """A member whose study is complete: its report is written last (its statistics where
+    it writes no report)."""
+    last = rundir.REPORT if report else rundir.PCA
+    return (run / last).is_file() and (run / rundir.INDEXES).is_file()
 
 
 @dataclass
@@ -467,6 +504,8 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
         A different member set for an existing ensemble (one line naming the
         difference), a folder that holds something else, or no member that finished.
     """
+    import dataclasses
+
     from ._parallel import map_tasks
     from ._progress import progress_bar
 
@@ -509,7 +548,7 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
             prev = old_status.get(m.name, {})
             if m.error is not None:
                 status[m.name] = {"status": "failed", "reason": m.error}
-            elif _finished(run):
+            elif _finished(run, spec.member_reports):
                 info = {k: prev[k] for k in ("steps", "simulation_s", "wall_time_s")
                         if k in prev} or _member_info(run)
                 status[m.name] = {"status": "finished", "reason": None, **info}
@@ -546,8 +585,8 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
             bar.update(1)
             bar.set_postfix_str(_running_text(left[:jobs]))
 
-        tasks = [(str(ens), m.name, _dict(m.config), spec.images, threads, analysis_jobs)
-                 for m in todo]
+        tasks = [(str(ens), m.name, _dict(m.config), dataclasses.asdict(m.analysis),
+                  spec.member_reports, threads, analysis_jobs) for m in todo]
         try:
             map_tasks(_member_task, tasks, collect, jobs=jobs, dask=dask)
         finally:
@@ -799,13 +838,18 @@ def member_states(run, method=None):
     return out
 
 
+def _method(spec):
+    method = spec.analysis.get("method", "auto")
+    return None if method == "auto" else method
+
+
 def _states_frame(ens, spec, members, status):
     rows = []
     for m in members:
         if status[m.name]["status"] != "finished":
             continue
         rows.append({"member": m.name, **m.values,
-                     **member_states(ens / MEMBERS_DIR / m.name)})
+                     **member_states(ens / MEMBERS_DIR / m.name, _method(spec))})
     return pd.DataFrame(rows)
 
 
@@ -873,13 +917,13 @@ def _match(member_loadings, pooled_loadings):
     return which, sign, np.abs(phi[which, np.arange(len(which))])
 
 
-def _hardening(rows):
-    """The rows the statistics use: axial strain up to :data:`STATS_MAX_STRAIN` (with the
+def _hardening(rows, max_axial_strain):
+    """The rows the statistics use: axial strain up to ``max_axial_strain`` (with the
     pipeline's slack for the snapshot steps' overshoot)."""
     from .pipeline import STRAIN_SLACK
 
     e = rows["axial_strain"].to_numpy(float)
-    return rows[e <= STATS_MAX_STRAIN + STRAIN_SLACK].reset_index(drop=True)
+    return rows[e <= max_axial_strain + STRAIN_SLACK].reset_index(drop=True)
 
 
 def _stats_rows(rows, method):
@@ -891,8 +935,9 @@ def _stats_rows(rows, method):
 def statistics_across(long, spec, method=None):
     """The paper's PCA and regression per member and on the pooled rows.
 
-    Each member's hardening rows (axial strain up to 2 %, as ``run_statistics``) are
-    analysed alone and pooled. The pooled regressions are OLS on the pooled component
+    Each member's hardening rows (axial strain up to ``analysis.max_axial_strain``, 2 % by
+    default, with the components, strain unit and varimax limits of the ensemble's
+    ``[analysis]``, as ``run_statistics``) are analysed alone and pooled. The pooled regressions are OLS on the pooled component
     scores with a cluster-robust covariance by member (statsmodels ``cov_type="cluster"``):
     the rows of one member are not independent samples, so the standard errors allow any
     correlation within a member and none between members. Each member's rotated loadings
@@ -906,7 +951,8 @@ def statistics_across(long, spec, method=None):
         The ensemble's indexes table (:func:`ensemble_indexes`).
     spec : EnsembleSpec
     method : str, optional
-        Default: ``image`` where the table has it, else ``graph_junctions``.
+        Default: ``analysis.method``; for ``auto`` ``image`` where the table has it, else
+        ``graph_junctions``.
 
     Returns
     -------
@@ -919,17 +965,18 @@ def statistics_across(long, spec, method=None):
 
     from .stats import analyse_table
 
-    method = method or _member_method(long)
-    rows = _hardening(long[long["method"] == method])
-    pooled = analyse_table(_stats_rows(rows, method), n_components=N_COMPONENTS,
-                           strain_scale=100.0)
+    ana = spec.configs()[1]
+    method = method or (ana.method if ana.method != "auto" else _member_method(long))
+    kw = dict(n_components=ana.n_components, strain_scale=100.0 if ana.strain_percent
+              else 1.0, max_iter=ana.varimax_max_iter, tol=ana.varimax_tol)
+    rows = _hardening(long[long["method"] == method], ana.max_axial_strain)
+    pooled = analyse_table(_stats_rows(rows, method), **kw)
     groups = rows["member"].to_numpy()
     comps = pooled.pca.component_names
     per, congr, coefs = {}, [], []
     for name in dict.fromkeys(rows["member"]):
         try:
-            a = analyse_table(_stats_rows(rows[rows["member"] == name], method),
-                              n_components=N_COMPONENTS, strain_scale=100.0)
+            a = analyse_table(_stats_rows(rows[rows["member"] == name], method), **kw)
         except InputError as exc:
             per[name] = exc.reason if hasattr(exc, "reason") else str(exc)
             continue
@@ -970,7 +1017,7 @@ def statistics_across(long, spec, method=None):
                           "members_ci_high": s["ci_high"]})
     return {"pooled": pooled, "members": per, "congruence": congruence,
             "member_congruence": member_congruence, "member_coefficients": member_coefs,
-            "coefficients": pd.DataFrame(table), "method": method,
+            "coefficients": pd.DataFrame(table), "method": method, "analysis": ana,
             "n_clusters": int(len(set(groups)))}
 
 
@@ -1103,7 +1150,8 @@ def claim_table(ens_dir, spec, members, status):
     for m in members:
         if status[m.name]["status"] != "finished":
             continue
-        for key, (effect, holds) in member_claims(Path(ens_dir) / MEMBERS_DIR / m.name).items():
+        run = Path(ens_dir) / MEMBERS_DIR / m.name
+        for key, (effect, holds) in member_claims(run, _method(spec)).items():
             per.append({"member": m.name, **m.values, "claim": key, "effect": effect,
                         "holds": holds})
     per = pd.DataFrame(per)
@@ -1173,9 +1221,11 @@ def aggregate(ens_dir, spec=None, members=None, status=None):
         write_json(sdir / "stats.json", {"error": str(exc)})
         out["stats"] = sdir / "stats.json"
         return out
+    ana = st["analysis"]
     write_analysis(st["pooled"], sdir / "pooled", table="ensemble indexes.csv",
-                   method=st["method"], max_axial_strain=STATS_MAX_STRAIN,
-                   components=N_COMPONENTS, strain_percent=True, pooled=True)
+                   method=st["method"], max_axial_strain=ana.max_axial_strain,
+                   components=ana.n_components, strain_percent=ana.strain_percent,
+                   pooled=True)
     for name in ("congruence", "member_congruence", "coefficients", "member_coefficients"):
         write_csv(sdir / f"{name}.csv", st[name])
     write_json(sdir / "stats.json", {
@@ -1184,6 +1234,6 @@ def aggregate(ens_dir, spec=None, members=None, status=None):
         "members_failed": {k: v for k, v in st["members"].items() if isinstance(v, str)},
         "pooled_rows": int(st["pooled"].table.n_rows),
         "covariance": "cluster-robust by member (statsmodels OLS cov_type='cluster')",
-        "max_axial_strain": STATS_MAX_STRAIN, "components": N_COMPONENTS})
+        "max_axial_strain": ana.max_axial_strain, "components": ana.n_components})
     out["stats"] = sdir
     return out

@@ -425,7 +425,7 @@ class StudyResult:
 
 def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=None,
               method=None, progress=False, engine=None, jobs=None, dask=None, start_from=None,
-              max_steps=None, engine_options=None, echo=None):
+              max_steps=None, engine_options=None, echo=None, report=True):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
 
     What ``mesoloop run`` does, stage by stage, on one run directory (held locked
@@ -460,6 +460,8 @@ def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=
     engine_options : dict, optional
     echo : callable, optional
         Receives one line per finished stage.
+    report : bool
+        Also write ``RUN/report.html`` (the last stage; an ensemble's members may skip it).
 
     Returns
     -------
@@ -496,7 +498,8 @@ def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=
         p = out.statistics.pca
         echo(f"statistics on {out.statistics.table.n_rows} rows: {p.n_components} "
              f"components, {p.cumulative_pct[p.n_components - 1]:.2f} % of the variance")
-        out.report = write_report(run, method=None if analysis.method == "auto"
-                                  else analysis.method)
-        echo(f"wrote {out.report}")
+        if report:
+            out.report = write_report(run, method=None if analysis.method == "auto"
+                                      else analysis.method)
+            echo(f"wrote {out.report}")
     return out
