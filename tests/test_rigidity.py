@@ -336,10 +336,34 @@ def test_rigid_skeleton_loops():
 
 
 # -- RigidLibrary's data --------------------------------------------------------------------
+# Reference values: RigidLibrary itself (github.com/silkehenkes/RigidLibrary, commit ca1b63ad,
+# Pebbles.py's (3, 3) game and rigid_cluster()) run on the same files with its own reading
+# rules (see docs/rigidity.md): free pebbles, failed bonds, cluster sizes and bond counts.
 
 @pytest.mark.shared
-def test_rigidlibrary_simulation_counts(shared_dir):
-    """DataSim frame 5000: the file's sliding flags give the constraint count."""
+def test_rigidlibrary_experiment_as_rigidlibrary_counts_it(shared_dir):
+    """DataPrajima frame 100: the rows with i > j, walls left out, |f_t| / f_n > mu."""
+    folder = shared_dir / "data" / "rigidlibrary" / "DataPrajima"
+    pos = np.loadtxt(folder / "particle_positions.txt", delimiter=",")
+    adj = np.loadtxt(folder / "Adjacency_list.txt", delimiter=",")
+    pos, adj = pos[pos[:, 0] == 100], adj[adj[:, 0] == 100]
+    index = {int(p): k for k, p in enumerate(pos[:, 1])}
+    rows = adj[(adj[:, 1] > adj[:, 2]) & (adj[:, 2] > 0)]
+    contacts = np.array([(index[int(i)], index[int(j)]) for i, j in rows[:, 1:3]])
+    net = ContactNetwork(pos[:, 2:4], pos[:, 4], contacts, normal_force=rows[:, 4],
+                         shear_force=rows[:, 3])
+    rc = rigid_clusters(net, sliding=np.abs(rows[:, 3]) / rows[:, 4] > 0.3)
+    assert (net.n_contacts, int(rc.sliding.sum()), rc.n_constraints) == (748, 129, 1367)
+    assert rc.floppy_modes == 325 and rc.n_redundant == 87
+    assert rc.cluster_particles.tolist() == [330, 5, 3, 3]
+    bonds = [int(rc.constraints[rc.contact_label == c].sum()) for c in range(4)]
+    assert bonds == [1074, 12, 6, 6]
+    assert int((rc.particle_cluster_count > 0).sum()) == 341
+
+
+@pytest.mark.shared
+def test_rigidlibrary_simulation_as_rigidlibrary_counts_it(shared_dir):
+    """DataSim frame 5000: the file's sliding flags, the game on the one periodic cell."""
     from mesoloop.network import read_rigidlibrary
 
     folder = shared_dir / "data" / "rigidlibrary" / "DataSim"
@@ -350,7 +374,7 @@ def test_rigidlibrary_simulation_counts(shared_dir):
     key = {tuple(sorted(p)): bool(f) for p, f in zip(raw[:, :2].astype(int), raw[:, 4])}
     sliding = np.array([key[tuple(sorted(net.ids[p]))] for p in net.contacts])
     rc = rigid_clusters(net, sliding=sliding)
-    assert rc.n_constraints == 2 * 1928 - int(raw[:, 4].sum())
-    assert rc.n_dof == 3 * 1024
-    assert rc.floppy_modes == rc.n_dof - rc.n_independent
-    assert rc.n_clusters >= 1
+    assert rc.n_constraints == 2 * 1928 - int(raw[:, 4].sum()) == 3315
+    assert rc.floppy_modes == 87 and rc.n_redundant == 330
+    assert rc.cluster_particles.tolist() == [996] and rc.cluster_contacts[0] == 1928
+    assert rc.spans_x[0] and rc.spans_y[0]
