@@ -1,13 +1,14 @@
 """Rigid clusters of 10,000- and 100,000-disk networks, and the slow reference beside them.
 
-    python benchmarks/bench_rigidity.py [--sizes 10000 100000] [--reference 300 1000]
+    python benchmarks/bench_rigidity.py [--sizes 10000 100000] [--reference 300 600]
 
 The networks are ``mesoloop.testing.synthetic_network`` (a jittered triangular lattice's
-Delaunay triangulation with contacts removed: Z near 4.2, loops of every type), with the
+Delaunay triangulation with contacts removed: Z near 4.5, loops of every type), with the
 particles in random order (as a simulation's ids lie in space) and 10 % of the contacts
-sliding. For each size and game (frictional (3, 3), frictionless (2, 3)) it times
-``rigid_clusters`` (pebble game, cluster decomposition, spanning, result object) after a
-warm-up call that compiles or loads the kernels, best of 3. The slow reference, the rank of
+sliding (particles the triangulation left without contacts are dropped). For each size
+and game (frictional (3, 3), frictionless (2, 3)) it times ``rigid_clusters`` (pebble
+game, cluster decomposition, spanning, result object) after a warm-up call that compiles
+or loads the kernels, best of 3 (one run above 20,000 disks). The slow reference, the rank of
 the dense rigidity matrix by numpy's SVD (the one the tests use), runs on the smaller sizes
 in the same run, and the ratio reference / pebble game is printed with its floppy modes.
 """
@@ -26,8 +27,10 @@ def network(n_disks, seed=1):
     side = int(np.ceil(np.sqrt(n_disks)))
     net = synthetic_network(side, side, merge=0.25, seed=seed)
     rng = np.random.default_rng(seed)
-    perm = rng.permutation(net.n_particles)
-    inv = np.argsort(perm)
+    # particles without contacts (left by the triangulation's filter) are dropped
+    perm = rng.permutation(np.flatnonzero(net.degree > 0))
+    inv = np.full(net.n_particles, -1)
+    inv[perm] = np.arange(len(perm))
     contacts = inv[net.contacts]
     contacts = contacts[rng.permutation(len(contacts))]
     shuffled = ContactNetwork(net.positions[perm], net.radii[perm], contacts)
@@ -35,30 +38,37 @@ def network(n_disks, seed=1):
     return shuffled, sliding
 
 
-def dense_reference(net, sliding, frictional):
-    """Nullity of the linearised constraints (bars along branches; disks' contact points)."""
+def dense_reference(net, sliding, frictional, seed=0):
+    """Nullity of the linearised constraints, by numpy's SVD (as the tests build them).
+
+    Frictionless: a bar along each branch. Frictional: each non-sliding contact pins the
+    two disks at a random point, each sliding one is a bar through a random point along a
+    random direction (the generic framework that the game counts; the disks' own contact
+    points are special, see docs/rigidity.md).
+    """
+    rng = np.random.default_rng(seed)
     n = net.n_particles
     k = 3 if frictional else 2
-    rows = []
     d = net.branch_vectors
-    length = np.hypot(d[:, 0], d[:, 1])
-    nv = d / length[:, None]
+    nv = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    rows = []
     for c, (i, j) in enumerate(net.contacts):
-        row = np.zeros(k * n)
-        row[k * i:k * i + 2] = -nv[c]
-        row[k * j:k * j + 2] = nv[c]
-        rows.append(row)
-        if frictional and not sliding[c]:
-            t = np.array([-nv[c, 1], nv[c, 0]])
-            ai = length[c] * net.radii[i] / (net.radii[i] + net.radii[j])
+        if not frictional:
             row = np.zeros(k * n)
-            row[k * i:k * i + 2] = -t
-            row[k * j:k * j + 2] = t
-            row[k * i + 2] = -ai
-            row[k * j + 2] = -(length[c] - ai)
+            row[k * i:k * i + 2] = -nv[c]
+            row[k * j:k * j + 2] = nv[c]
             rows.append(row)
-    mat = np.array(rows)
-    return k * n - np.linalg.matrix_rank(mat)
+            continue
+        p = net.positions[i] + rng.uniform(-1, 1, 2) * net.radii[i]
+        dirs = [rng.normal(size=2)] if sliding[c] else [np.array([1.0, 0]), np.array([0, 1.0])]
+        for u in dirs:
+            row = np.zeros(k * n)
+            for b, sign in ((i, -1.0), (j, 1.0)):
+                r = p - net.positions[b]
+                row[k * b:k * b + 2] = sign * u
+                row[k * b + 2] = sign * (r[0] * u[1] - r[1] * u[0])
+            rows.append(row)
+    return k * n - np.linalg.matrix_rank(np.array(rows))
 
 
 def best(fn, repeat):
@@ -73,7 +83,7 @@ def best(fn, repeat):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
-    ap.add_argument("--reference", type=int, nargs="+", default=[300, 1000])
+    ap.add_argument("--reference", type=int, nargs="+", default=[300, 600])
     args = ap.parse_args()
     warm, s = network(200)
     for fr in (True, False):

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mesoloop import _rigidity_kernels as K
 from mesoloop.errors import InputError
 from mesoloop.network import ContactNetwork
 from mesoloop.rigidity import RigidClusters, rigid_clusters, rigid_skeleton_loops
@@ -149,6 +150,15 @@ def test_floppy_modes_equal_nullity_of_rigidity_matrix(case):
             # the disks' own geometry is special: never fewer zero modes than generic
             disks = disk_rigidity_matrix(xy, radii, contacts, sliding, True)
             assert nullity(disks, 3 * len(xy)) >= rc.floppy_modes
+    # the bar-joint game with rigid bodies accepts exactly the edges of the plain game
+    eu, ev = (np.ascontiguousarray(contacts[:, c], dtype=np.int64) for c in (0, 1))
+    n = len(xy)
+    ends, other = np.concatenate([eu, ev]), np.concatenate([ev, eu])
+    start = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=n))])
+    fast = K.pebble_game_bodies(n, 2, 3, eu, ev, start,
+                                np.ascontiguousarray(other[np.argsort(ends, kind="stable")]))
+    plain = K.pebble_game(n, 2, 3, eu, ev, np.ones(len(eu), bool))
+    assert np.array_equal(fast[0], plain[1])
 
 
 @pytest.mark.parametrize("frictional", [True, False])
@@ -297,6 +307,9 @@ def test_rattlers_and_walls_options():
     fixed = rigid_clusters(net, walls="fixed")
     assert fixed.floppy_modes == 1  # the rattler's rolling; the walls hold the rest
     assert fixed.touches_walls[0]
+    # frictionless: the walls are one body too (not a point), so the lattice is held
+    assert rigid_clusters(net, walls="fixed", frictional=False).floppy_modes == 1
+    assert rigid_clusters(net, frictional=False).floppy_modes == 3 + 1
     with pytest.raises(InputError, match="walls"):
         rigid_clusters(ContactNetwork(xy, r, c), walls="fixed")
     with pytest.raises(InputError, match="rattlers"):

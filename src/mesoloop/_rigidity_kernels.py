@@ -18,10 +18,14 @@ _RIGID = 1
 _FLOPPY = 2
 
 
+_FREE = -1
+_NO_SLOT = -2  # a joint of the mixed game has fewer pebbles than a body
+
+
 @njit(cache=True)
 def _free_slot(out, v, k):
     for s in range(k):
-        if out[v, s] < 0:
+        if out[v, s] == _FREE:
             return s
     return -1
 
@@ -30,9 +34,17 @@ def _free_slot(out, v, k):
 def _n_free(out, v, k):
     c = 0
     for s in range(k):
-        if out[v, s] < 0:
+        if out[v, s] == _FREE:
             c += 1
     return c
+
+
+@njit(cache=True)
+def _has_cover(out, v, k):
+    for s in range(k):
+        if out[v, s] >= 0:
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -97,11 +109,11 @@ def _gather(u, v, want, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, v
     have = _n_free(out, u, k) + _n_free(out, v, k)
     while have < want:
         nvis[0] = 0
-        if _n_free(out, u, k) < k and _bring(u, v, out, k, eu, ev, parent, seen, gen,
+        if _has_cover(out, u, k) and _bring(u, v, out, k, eu, ev, parent, seen, gen,
                                               pv, ps, stack, ptr, visited, nvis):
             have += 1
             continue
-        if _n_free(out, v, k) < k and _bring(v, u, out, k, eu, ev, parent, seen, gen,
+        if _has_cover(out, v, k) and _bring(v, u, out, k, eu, ev, parent, seen, gen,
                                               pv, ps, stack, ptr, visited, nvis):
             have += 1
             continue
@@ -122,15 +134,17 @@ def _find_root(parent, a):
 
 
 @njit(cache=True)
-def pebble_game(n, k, l, eu, ev):
+def pebble_game(n, k, l, eu, ev, play):
     """Play the (k, l) pebble game on the edges in order.
 
     Parameters
     ----------
     n, k, l : int
         Vertices, pebbles per vertex, and the count ``|E'| <= k |V'| - l`` of the game.
-    eu, ev : int32 arrays, shape (E,)
+    eu, ev : int64 arrays, shape (E,)
         Edge endpoints (vertex indices; parallel edges allowed, loops not).
+    play : bool array, shape (E,)
+        Edges to play (the others are left out, as if absent).
 
     Returns
     -------
@@ -170,6 +184,8 @@ def pebble_game(n, k, l, eu, ev):
     block = -np.ones(n, dtype=np.int64)
     nblock = 0
     for e in range(m):
+        if not play[e]:
+            continue
         u = _find_root(parent, eu[e])
         v = _find_root(parent, ev[e])
         if u == v:
@@ -187,8 +203,8 @@ def pebble_game(n, k, l, eu, ev):
                 out[u, s] = e
             independent[e] = True
             continue
-        # Rejected: the reach of {u, v} (both failed searches; a vertex with all its
-        # pebbles free reaches only itself) is tight.
+        # Rejected: the reach of {u, v} (both failed searches; a vertex that covers no
+        # edge reaches only itself) is tight.
         if merge:
             # Contract it to one vertex (a rigid body). No covered edge leaves a reach, so
             # the body keeps no out-edge, and it holds the l = k free pebbles of the reach.
@@ -267,7 +283,7 @@ def _probe(w, cur, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr, visited,
 
 
 @njit(cache=True)
-def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge):
+def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge, disjoint):
     """Decompose the edges into rigid clusters (Jacobs and Hendrickson 1997).
 
     For each edge not yet labelled, ``l + 1`` pebbles are sought on its endpoints: if they
@@ -283,13 +299,18 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge):
         The cover that :func:`pebble_game` returned (modified in place: pebbles move).
     adj_start, adj_edge : int64 arrays
         Incident edges of vertex ``v``: ``adj_edge[adj_start[v]:adj_start[v + 1]]``.
+    disjoint : bool
+        Rigid clusters share no vertex (``l <= k``, or a game whose shared vertex is a
+        body): an edge with an end in a cluster found is in no other.
 
     Returns
     -------
     label : int64 array, shape (E,)
         Rigid cluster of each edge (0, 1, ... in order of discovery), -1 for none.
     vlabel : int64 array, shape (n,)
-        For ``l <= k`` (disjoint clusters): the cluster of each vertex, -1 for none.
+        The cluster of each vertex (the last found where clusters share vertices), -1.
+    member_vertex, member_cluster : int64 arrays
+        Every (vertex, cluster) pair of the clusters found.
     n_clusters : int
     """
     m = len(eu)
@@ -307,7 +328,9 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge):
     nvis = np.zeros(1, dtype=np.int64)
     queue = np.zeros(n, dtype=np.int64)
     ident = np.arange(n)
-    disjoint = l <= k  # then rigid clusters share no vertex (a shared one would join them)
+    mv = np.zeros(n + m + 1, dtype=np.int64)
+    mc = np.zeros(n + m + 1, dtype=np.int64)
+    nmem = 0
     cid = 0
     for e in range(m):
         if label[e] >= 0:
@@ -346,16 +369,22 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge):
                         mval[x] = _RIGID
                         queue[nq] = x
                         nq += 1
+        if nmem + nq > len(mv):
+            mv = _grown(mv, 2 * (nmem + nq))
+            mc = _grown(mc, 2 * (nmem + nq))
         for s in range(nq):
             a = queue[s]
             vlabel[a] = cid
+            mv[nmem] = a
+            mc[nmem] = cid
+            nmem += 1
             for t in range(adj_start[a], adj_start[a + 1]):
                 f = adj_edge[t]
                 w = eu[f] + ev[f] - a
                 if mstamp[w] == cid and mval[w] == _RIGID:
                     label[f] = cid
         cid += 1
-    return label, vlabel, cid
+    return label, vlabel, mv[:nmem].copy(), mc[:nmem].copy(), cid
 
 
 @njit(cache=True)
@@ -430,3 +459,142 @@ def windings(n, cont_start, cont_order, contacts, branch, cell, shift):
                 off[ri, 1] = oyj - by - oyi
                 size[rj] += size[ri]
     return wraps
+
+
+@njit(cache=True)
+def _grown(a, size):
+    b = np.empty(size, dtype=a.dtype)
+    b[:len(a)] = a
+    return b
+
+
+@njit(cache=True)
+def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
+    """Independent edges of the (k, l) game for ``l > k``, rigid sets made rigid bodies.
+
+    A vertex (a joint) holds k pebbles. When an edge is rejected, the reach R of its ends
+    is tight; R is replaced by a new body holding l pebbles, into which go the bodies of R
+    and its joints whose every neighbour (in the whole edge list, later edges included,
+    and through earlier pins) lies in R. Each other joint of R stays a joint, pinned to the
+    body by k new edges that it covers. The rigid motions allowed are unchanged, but a
+    search that reaches the body sees its at most l out-edges instead of all of R, so a
+    large rigid cluster no longer costs a walk through itself for every redundant edge.
+    Joints keep their own identity (bars meeting at one joint stay at one point), which a
+    plain contraction into one vertex would lose.
+
+    Parameters
+    ----------
+    n, k, l : int
+        Joints, pebbles per joint, and the game's l (pebbles per body).
+    eu0, ev0 : int64 arrays, shape (E,)
+        Edge endpoints (joint indices).
+    adj_start, adj_other : int64 arrays
+        Neighbours of joint v over all edges: ``adj_other[adj_start[v]:adj_start[v + 1]]``.
+
+    Returns
+    -------
+    independent : bool array, shape (E,)
+    out : int64 array, shape (V, l)
+        The final cover of joints (0 .. n-1) and bodies (n .. V-1).
+    eu, ev : int64 arrays
+        The edges: the E given, then the pins (joint, body).
+    root : int64 array, shape (V,)
+        The body each joint went into (itself if none); bodies' roots are bodies.
+    """
+    m = len(eu0)
+    cap_v = n + m + 1
+    out = np.full((cap_v, l), _FREE, dtype=np.int64)
+    for v in range(n):
+        for s in range(k, l):
+            out[v, s] = _NO_SLOT
+    cap_e = m + 4 * n + 16
+    eu = np.empty(cap_e, dtype=np.int64)
+    ev = np.empty(cap_e, dtype=np.int64)
+    eu[:m] = eu0
+    ev[:m] = ev0
+    ne = m
+    pin_next = -np.ones(cap_e, dtype=np.int64)
+    pin_head = -np.ones(n, dtype=np.int64)
+    independent = np.zeros(m, dtype=np.bool_)
+    parent = np.arange(cap_v)
+    seen = np.zeros(cap_v, dtype=np.int64)
+    gen = np.zeros(1, dtype=np.int64)
+    pv = np.zeros(cap_v, dtype=np.int64)
+    ps = np.zeros(cap_v, dtype=np.int64)
+    stack = np.zeros(cap_v + 1, dtype=np.int64)
+    ptr = np.zeros(cap_v + 1, dtype=np.int64)
+    visited = np.zeros(2 * cap_v + 2, dtype=np.int64)
+    nvis = np.zeros(1, dtype=np.int64)
+    in_r = np.zeros(cap_v, dtype=np.int64)
+    inner = np.zeros(cap_v, dtype=np.int64)
+    mem = np.zeros(cap_v, dtype=np.int64)
+    stamp = 0
+    nb = 0
+    for e in range(m):
+        u = _find_root(parent, eu[e])
+        v = _find_root(parent, ev[e])
+        if u == v:
+            continue
+        have = _gather(u, v, l + 1, out, l, eu, ev, parent, seen, gen, pv, ps, stack, ptr,
+                       visited, nvis)
+        if have >= l + 1:
+            s = _free_slot(out, u, l)
+            if s < 0:
+                s = _free_slot(out, v, l)
+                out[v, s] = e
+            else:
+                out[u, s] = e
+            independent[e] = True
+            continue
+        stamp += 1
+        nm = 0
+        for t in range(-2, nvis[0]):
+            x = u if t == -2 else (v if t == -1 else visited[t])
+            if in_r[x] != stamp:
+                in_r[x] = stamp
+                mem[nm] = x
+                nm += 1
+        body = n + nb
+        nb += 1
+        for t in range(nm):
+            x = mem[t]
+            if x >= n:
+                inner[x] = stamp
+                continue
+            ok = True
+            for a in range(adj_start[x], adj_start[x + 1]):
+                if in_r[_find_root(parent, adj_other[a])] != stamp:
+                    ok = False
+                    break
+            p = pin_head[x] if ok else -1
+            while p >= 0:
+                if in_r[_find_root(parent, ev[p])] != stamp:
+                    ok = False
+                    break
+                p = pin_next[p]
+            if ok:
+                inner[x] = stamp
+        for s in range(l):
+            out[body, s] = _FREE
+        for t in range(nm):
+            x = mem[t]
+            if inner[x] == stamp:
+                parent[x] = body
+                continue
+            if ne + k > len(eu):
+                size = 2 * len(eu)
+                eu = _grown(eu, size)
+                ev = _grown(ev, size)
+                pin_next = _grown(pin_next, size)
+            for q in range(k):
+                eu[ne] = x
+                ev[ne] = body
+                pin_next[ne] = pin_head[x]
+                pin_head[x] = ne
+                out[x, q] = ne
+                ne += 1
+    nv = n + nb
+    root = np.empty(nv, dtype=np.int64)
+    for a in range(nv):
+        root[a] = _find_root(parent, a)
+    return independent, out[:nv].copy(), eu[:ne].copy(), ev[:ne].copy(), root

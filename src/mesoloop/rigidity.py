@@ -298,33 +298,39 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     ev = network.contacts[contact_of_edge, 1]
     n_wall_edges = 0
     n_vertices = n
+    constraint_edge = np.ones(len(eu), dtype=bool)  # edges that are constraints of the data
     if walls == "fixed":
         wall_particles = _wall_contacts(network, counted)
-        n_wall_edges = len(wall_particles)
-        n_vertices = n + 1
-        eu = np.concatenate([eu, wall_particles])
-        ev = np.concatenate([ev, np.full(n_wall_edges, n)])
-        contact_of_edge = np.concatenate([contact_of_edge, np.full(n_wall_edges, -1)])
+        n_wall = len(wall_particles)
+        if k == l:
+            # the walls: one body of l = k degrees of freedom, one vertex of the game
+            gu, gv = wall_particles, np.full(n_wall, n)
+            n_vertices = n + 1
+            frame = 0
+        else:
+            # A body of 3 degrees of freedom in the bar-joint game: two anchor joints A, B
+            # and one joint a wall contact, each braced to A and B; bars to distinct joints
+            # keep two wall contacts of one disk apart.
+            a, b = n, n + 1
+            g = n + 2 + np.arange(n_wall)
+            gu = np.concatenate([[a], g, g, wall_particles])
+            gv = np.concatenate([[b], np.full(n_wall, a), np.full(n_wall, b), g])
+            n_vertices = n + 2 + n_wall
+            frame = 1 + 2 * n_wall
+        # the frame's bars go first: they are independent, and never counted below
+        eu = np.concatenate([gu[:frame], eu, gu[frame:]])
+        ev = np.concatenate([gv[:frame], ev, gv[frame:]])
+        contact_of_edge = np.concatenate([np.full(frame, -1), contact_of_edge,
+                                          np.full(n_wall, -1)])
+        constraint_edge = np.concatenate([np.zeros(frame, bool), constraint_edge,
+                                          np.ones(n_wall, bool)])
     eu = np.ascontiguousarray(eu, dtype=np.int64)
     ev = np.ascontiguousarray(ev, dtype=np.int64)
 
-    out, independent, root = K.pebble_game(n_vertices, k, l, eu, ev)
-    ru, rv = root[eu], root[ev]
-    adj_start, adj_edge = _incidence(n_vertices, ru, rv)
-    edge_label, vlabel, n_found = K.rigid_clusters(n_vertices, k, l, ru, rv, out, adj_start,
-                                                   adj_edge)
-    if l <= k:
-        # Clusters are disjoint sets of (contracted) bodies; a body that joined no larger
-        # cluster is a rigid cluster by itself.
-        members = np.bincount(root, minlength=n_vertices)
-        alone = np.flatnonzero((vlabel < 0) & (members >= 2))
-        vlabel[alone] = n_found + np.arange(len(alone))
-        n_found += len(alone)
-        vc = vlabel[root]
-        edge_label = np.where(vc[eu] == vc[ev], vc[eu], -1)
+    independent, edge_label, n_found = _decompose(n_vertices, k, l, eu, ev)
 
     n_dof = k * int(counted.sum())
-    n_independent = int(independent.sum())
+    n_independent = int(independent[constraint_edge].sum())
     result = _assemble(network, edge_label, n_found, contact_of_edge, eu, ev, n,
                        int(min_particles), slide if frictional else np.zeros(m, bool),
                        constraints)
@@ -350,7 +356,7 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     return RigidClusters(
         floppy_modes=n_dof - n_independent,
         n_dof=n_dof,
-        n_constraints=int(len(eu)),
+        n_constraints=int(constraint_edge.sum()),
         n_independent=n_independent,
         n_particles_counted=int(counted.sum()),
         n_contacts_counted=int(kept.sum()),
@@ -358,6 +364,70 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
         conventions=conventions,
         **result,
     )
+
+
+def _decompose(n, k, l, eu, ev):
+    """Independent edges and the rigid cluster of each edge (raw labels, -1 for none).
+
+    For ``l <= k`` the game contracts rigid sets into vertices and the clusters are
+    disjoint sets of them. For ``l > k`` the game with rigid bodies and pinned joints is
+    played (:func:`_rigidity_kernels.pebble_game_bodies`) and decomposed as it stands; a
+    contact between two vertices of the mixed graph is in the one cluster holding both.
+    """
+    from . import _rigidity_kernels as K
+
+    if l <= k:
+        out, independent, root = K.pebble_game(n, k, l, eu, ev, np.ones(len(eu), bool))
+        ru, rv = root[eu], root[ev]
+        adj_start, adj_edge = _incidence(n, ru, rv)
+        _, vlabel, _, _, n_found = K.rigid_clusters(n, k, l, ru, rv, out, adj_start,
+                                                    adj_edge, True)
+        # a body that joined no larger cluster is a rigid cluster by itself
+        alone = np.flatnonzero((vlabel < 0) & (np.bincount(root, minlength=n) >= 2))
+        vlabel[alone] = n_found + np.arange(len(alone))
+        n_found += len(alone)
+        vc = vlabel[root]
+        return independent, np.where(vc[eu] == vc[ev], vc[eu], -1), n_found
+
+    ends = np.concatenate([eu, ev])
+    other = np.concatenate([ev, eu])
+    order = np.argsort(ends, kind="stable")
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ends, minlength=n), out=start[1:])
+    independent, out, big_u, big_v, root = K.pebble_game_bodies(
+        n, k, l, eu, ev, start, np.ascontiguousarray(other[order]))
+    nv = len(root)
+    ru, rv = root[big_u], root[big_v]
+    adj_start, adj_edge = _incidence(nv, ru, rv)
+    _, vlabel, mv, mc, n_found = K.rigid_clusters(nv, l, l, ru, rv, out, adj_start, adj_edge,
+                                                  False)
+    bodies = np.arange(n, nv)
+    alone = bodies[(vlabel[bodies] < 0) & (root[bodies] == bodies)]
+    vlabel[alone] = n_found + np.arange(len(alone))
+    mv = np.concatenate([mv, alone])
+    mc = np.concatenate([mc, vlabel[alone]])
+    n_found += len(alone)
+
+    ri, rj = root[eu], root[ev]
+    label = np.where(ri == rj, vlabel[ri], -1)  # inside one body: a body has one cluster
+    cross = np.flatnonzero(ri != rj)
+    if len(cross) and len(mv):
+        # the clusters of ri, each checked for rj (two clusters share at most one vertex)
+        width = n_found + 1
+        keys = np.sort(mv * width + mc)
+        by_v = np.argsort(mv, kind="stable")
+        mstart = np.zeros(nv + 1, dtype=np.int64)
+        np.cumsum(np.bincount(mv, minlength=nv), out=mstart[1:])
+        count = mstart[ri[cross] + 1] - mstart[ri[cross]]
+        which = np.repeat(cross, count)
+        first = np.repeat(mstart[ri[cross]], count)
+        step = np.arange(len(which)) - np.repeat(np.cumsum(count) - count, count)
+        cand = mc[by_v[first + step]]
+        want = rj[which] * width + cand
+        pos = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+        hit = keys[pos] == want
+        label[which[hit]] = cand[hit]
+    return independent, label, n_found
 
 
 def _sliding(network, frictional, friction, sliding, tol):
