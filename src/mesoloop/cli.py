@@ -9,7 +9,9 @@ can: a checkpoint, the table of the images done). Anything else escaping is a bu
 mesoloop and keeps its traceback.
 """
 
+import contextlib
 import os
+import re
 import signal
 import sys
 
@@ -49,6 +51,29 @@ class _Group(click.Group):
             sys.exit(143)
         finally:
             signal.signal(signal.SIGTERM, previous)
+
+
+#: The library's parameters by the flags that give them here: an error names ``fmt=``
+#: (a Python user's word), the command line says ``--format``.
+_FLAGS = {"fmt": "--format", "inputs": "INPUT", "options": "--option", "items": "--option",
+          "frame": "--frame", "step": "--step", "particles": "--particles",
+          "contacts": "--contacts", "lammps_dump": "--lammps-dump",
+          "lammps_contacts": "--lammps-contacts", "rigidlibrary": "--rigidlibrary",
+          "snapshot": "--snapshot", "periodic": "--periodic"}
+_PARAMETER = re.compile(r"(?<![\w-])(" + "|".join(_FLAGS) + r")=(?![\w(\[])")
+
+
+@contextlib.contextmanager
+def _in_flags():
+    """An InputError that names the library's parameters (``fmt=``) names the flags."""
+    try:
+        yield
+    except InputError as exc:
+        def flags(text):
+            return _PARAMETER.sub(lambda m: _FLAGS[m.group(1)], text)
+
+        raise InputError(flags(exc.reason),
+                         None if exc.source is None else flags(exc.source)) from None
 
 
 def _default_jobs():
@@ -110,7 +135,8 @@ def _network_inputs(func):
                           "yade, rigidlibrary, snapshot (docs/formats.md). Inputs may be "
                           "glob patterns (quote them)."),
         click.option("--frame", type=int, default=None,
-                     help="Frame of a multi-frame input, 0-based (default -1: the last)."),
+                     help="Frame of a multi-frame input, 0-based (default: the last; a "
+                          "RigidLibrary folder of several frames needs --frame or --step)."),
         click.option("--step", type=int, default=None,
                      help="Pick the frame by its timestep (not with --frame)."),
         click.option("--option", "format_options", multiple=True, metavar="KEY=VALUE",
@@ -138,6 +164,7 @@ def _network_inputs(func):
     return func
 
 
+@_in_flags()
 def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrary, snapshot,
                   example, periodic, fmt=None, inputs=(), frame=None, step=None,
                   format_options=()):
@@ -156,10 +183,11 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
         options = parse_options(fmt, format_options)
         if periodic is not None:
             options["cell"] = tuple(periodic)
-        return read_frame(fmt, list(inputs), frame=-1 if frame is None else frame,
-                          step=step, **options)
-    if frame is not None or step is not None or format_options:
-        raise InputError("--frame, --step and --option go with --format", "--format")
+        # no --frame: the last frame, but a RigidLibrary folder of frames is not guessed
+        return read_frame(fmt, list(inputs), frame=frame, step=step, **options)
+    if format_options or (frame is not None or step is not None) and rigidlibrary is None:
+        raise InputError("--frame, --step and --option go with --format (--frame and "
+                         "--step with --rigidlibrary too)", "--format")
     if example:
         if any(x is not None for x in (particles, contacts, lammps_dump, rigidlibrary,
                                        snapshot)):
@@ -167,7 +195,7 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
         particles, contacts = example_files()
     return read_network(particles=particles, contacts=contacts, lammps_dump=lammps_dump,
                         lammps_contacts=lammps_contacts, rigidlibrary=rigidlibrary,
-                        snapshot=snapshot, periodic=periodic)
+                        snapshot=snapshot, periodic=periodic, frame=frame, step=step)
 
 
 @main.command()
@@ -524,7 +552,8 @@ def export_cmd(sources, out, fmt):
         if len(sources) != 1:
             raise InputError("one snapshot per file; write several to a .pvd collection",
                              "-o")
-        path = export_snapshot(sources[0], out, fmt)
+        with _in_flags():
+            path = export_snapshot(sources[0], out, fmt)
     click.echo(f"wrote {path}")
 
 
@@ -565,10 +594,11 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 
         if out is None:
             raise InputError("--format needs -o OUT, the folder to write", "-o")
-        table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
-                               dask=dask_address, images=images, progress=progress,
-                               px_per_diameter=px_per_diameter, line_width=line_width,
-                               **parse_options(fmt, format_options))
+        with _in_flags():
+            table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
+                                   dask=dask_address, images=images, progress=progress,
+                                   px_per_diameter=px_per_diameter, line_width=line_width,
+                                   **parse_options(fmt, format_options))
         click.echo(f"{table['snapshot'].nunique()} frames, methods "
                    f"{', '.join(dict.fromkeys(table['method']))}: wrote {out}/indexes.csv")
         return

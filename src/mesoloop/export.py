@@ -236,7 +236,7 @@ def export_snapshot(snapshot, out, fmt=None):
             raise InputError("cannot tell the format from the suffix; use .dump, .vtk or "
                              ".vtp", out)
     if fmt not in ("dump", "vtk", "vtp"):
-        raise InputError(f"format must be 'dump', 'vtk' or 'vtp', got {fmt!r}", "--format")
+        raise InputError(f"format must be 'dump', 'vtk' or 'vtp', got {fmt!r}", "fmt=")
     if fmt == "vtp":
         network, loops = _vtp_pair(snapshot)  # both first: bad input writes nothing
         _io.write_bytes(out, network.encode())

@@ -100,6 +100,36 @@ def test_no_input_is_refused(tmp_path):
     assert res.exit_code == 2 and "give exactly one input" in res.output
 
 
+def test_library_errors_name_parameters_the_command_line_its_flags(tmp_path):
+    from mesoloop import InputError
+    from mesoloop.network import read_network
+    from mesoloop.network.formats import parse_options, read_frame
+
+    p = tmp_path / "p.csv"
+    p.write_text(GOOD_P)
+    cases = [  # (library call, its words, the command line, its words)
+        (lambda: read_frame("gromacs", [p]), "fmt=: unknown format 'gromacs'",
+         ["--format", "gromacs", str(p)], "--format: unknown format 'gromacs'"),
+        (lambda: read_frame("csv", [p]), "inputs=: format 'csv' takes 2 input(s)",
+         ["--format", "csv", str(p)], "INPUT: format 'csv' takes 2 input(s)"),
+        (lambda: parse_options("csv", ["scale=2"]), "options=: format 'csv' has no option "
+         "'scale'", ["--format", "csv", str(p), str(p), "--option", "scale=2"],
+         "--option: format 'csv' has no option 'scale'"),
+        (lambda: read_network(particles=p), "particles= and contacts= go together",
+         ["--particles", str(p)], "--particles and --contacts go together"),
+        (lambda: read_network(), "give exactly one input: particles= with contacts=, "
+         "lammps_dump=, rigidlibrary= or snapshot=", [], "give exactly one input: "
+         "--particles with --contacts, --lammps-dump, --rigidlibrary or --snapshot"),
+    ]
+    for call, words, args, flags in cases:
+        with pytest.raises(InputError) as info:
+            call()
+        assert str(info.value) == words or str(info.value).startswith(words), info.value
+        res = CliRunner().invoke(main, ["network", *args, "-o", str(tmp_path / "o")])
+        assert res.exit_code == 2
+        assert res.output.startswith(f"mesoloop: error: {flags}"), res.output
+
+
 def test_render_png_and_tiff(tmp_path):
     for name in ("net.png", "net.tif"):
         res = _run(["render", "--example", "-o", str(tmp_path / name), "--px-per-diameter",

@@ -10,7 +10,7 @@ The public API::
 
 from .core import ContactNetwork, rattler_mask
 from .loops import Loops, euler_check, find_loops
-from .readers import (read_csv_network, read_lammps_dump, read_network, read_rigidlibrary,
+from .formats import (read_csv_network, read_lammps_dump, read_network, read_rigidlibrary,
                       read_snapshot)
 from .render import Rendering, render_network
 

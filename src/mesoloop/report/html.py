@@ -699,15 +699,7 @@ def write_report(run_dir, *, method=None, partial=False):
     if indexes is None and not partial:
         raise InputError(f"has no {rundir.INDEXES}, so the report would lack every loop "
                          f"figure; analyse the run first (mesoloop analyse {run})", run)
-    if method is None and pca is not None:
-        method = (pca.get("provenance", {}).get("parameters", {}) or {}).get("method")
-    if indexes is not None and "method" in indexes:
-        methods = list(dict.fromkeys(indexes["method"]))
-        method = method if method in methods else (rundir.IMAGE if rundir.IMAGE in methods
-                                                   else methods[0])
-        sel = indexes[indexes["method"] == method].sort_values("axial_strain")
-    else:
-        sel = indexes
+    method, sel = _report_method(indexes, pca, method)
     page = _Page(run)
     _summary_section(page, run, history, indexes, method, reg)
     if sel is not None and len(sel):
@@ -716,10 +708,32 @@ def write_report(run_dir, *, method=None, partial=False):
     if snaps:
         k = _figure11_section(page, run, history, method, snaps)
         _image_section(page, run, snaps, k)
-
-    page.section("macro", "Macro-mechanics and loop number")
     # without a DEM history, the macro curves come from the snapshots' own scalars
     macro = history if history is not None else sel
+    _macro_section(page, run, history, macro, sel, method)
+    if sel is not None and len(sel):
+        _indexes_section(page, sel, macro, indexes, method)
+    _statistics_sections(page, pca, reg)
+    page_html = _page_html(page, run)
+    write_bytes(run / rundir.REPORT, page_html.encode())
+    return run / rundir.REPORT
+
+
+def _report_method(indexes, pca, method):
+    """The method the figures show (asked, else the statistics', else ``image``, else the
+    table's first) and its rows by axial strain."""
+    if method is None and pca is not None:
+        method = (pca.get("provenance", {}).get("parameters", {}) or {}).get("method")
+    if indexes is None or "method" not in indexes:
+        return method, indexes
+    methods = list(dict.fromkeys(indexes["method"]))
+    method = method if method in methods else (rundir.IMAGE if rundir.IMAGE in methods
+                                               else methods[0])
+    return method, indexes[indexes["method"] == method].sort_values("axial_strain")
+
+
+def _macro_section(page, run, history, macro, sel, method):
+    page.section("macro", "Macro-mechanics and loop number")
     if macro is not None and {"q", "volumetric_strain"} <= set(macro.columns):
         page.figure("fig12", figures.macro_curves(macro, sel, method),
                     f"Figure 12: q, loop number ({html.escape(str(method))}) and volumetric "
@@ -737,17 +751,22 @@ def write_report(run_dir, *, method=None, partial=False):
                     "Figure 13a: loop number and coordination number against axial strain.")
     if history is not None:
         _field_section(page, history)
-    if sel is not None and len(sel):
-        page.section("indexes", "Meso-structural indexes")
-        page.add("<p class=note>Side definition: " + html.escape(_definition(method)) + "</p>")
-        page.figure("fig14", figures.index_curves(sel, macro, "omega", method),
-                    "Figure 14: number percentages of L3, L4, L5 and L6+.")
-        page.figure("fig15", figures.index_curves(sel, macro, "A", method),
-                    "Figure 15: area percentages of L3, L4, L5 and L6+.")
-        if "method" in indexes and indexes["method"].nunique() > 1:
-            page.figure("methods", figures.method_comparison(indexes),
-                        f"{rundir.NUMBER_COLUMNS[0]} and {rundir.NUMBER_COLUMNS[-1]} by every "
-                        "method and side definition.")
+
+
+def _indexes_section(page, sel, macro, indexes, method):
+    page.section("indexes", "Meso-structural indexes")
+    page.add("<p class=note>Side definition: " + html.escape(_definition(method)) + "</p>")
+    page.figure("fig14", figures.index_curves(sel, macro, "omega", method),
+                "Figure 14: number percentages of L3, L4, L5 and L6+.")
+    page.figure("fig15", figures.index_curves(sel, macro, "A", method),
+                "Figure 15: area percentages of L3, L4, L5 and L6+.")
+    if "method" in indexes and indexes["method"].nunique() > 1:
+        page.figure("methods", figures.method_comparison(indexes),
+                    f"{rundir.NUMBER_COLUMNS[0]} and {rundir.NUMBER_COLUMNS[-1]} by every "
+                    "method and side definition.")
+
+
+def _statistics_sections(page, pca, reg):
     if pca is not None:
         page.section("pca", "Principal components")
         page.figure("fig16", figures.pearson_heatmap(pca), "Figure 16: Pearson matrix.")
@@ -761,15 +780,17 @@ def write_report(run_dir, *, method=None, partial=False):
         units = _regression_section(reg, page)
         page.figure("fig18", figures.fit_plots(reg, units),
                     "Figure 18: actual against calculated values.")
+
+
+def _page_html(page, run):
+    """The whole page: its sections with a navigation bar, the style, the version."""
     from .. import __version__
 
     nav = "".join(f"<a href='#{k}'>{html.escape(t)}</a>" for k, t in page.sections)
-    page_html = (f"<!doctype html><html lang=en><head><meta charset='utf-8'>"
-                 f"<meta name=viewport content='width=device-width, initial-scale=1'>"
-                 f"<title>mesoloop report: {html.escape(run.name)}</title>"
-                 f"<style>{_CSS}</style></head><body>"
-                 f"<h1>mesoloop report: {html.escape(run.name)}</h1><nav>{nav}</nav>"
-                 f"{''.join(page.parts)}"
-                 f"<p class=note>mesoloop {__version__}</p></body></html>\n")
-    write_bytes(run / rundir.REPORT, page_html.encode())
-    return run / rundir.REPORT
+    return (f"<!doctype html><html lang=en><head><meta charset='utf-8'>"
+            f"<meta name=viewport content='width=device-width, initial-scale=1'>"
+            f"<title>mesoloop report: {html.escape(run.name)}</title>"
+            f"<style>{_CSS}</style></head><body>"
+            f"<h1>mesoloop report: {html.escape(run.name)}</h1><nav>{nav}</nav>"
+            f"{''.join(page.parts)}"
+            f"<p class=note>mesoloop {__version__}</p></body></html>\n")

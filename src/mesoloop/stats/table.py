@@ -158,10 +158,38 @@ def index_table_from_frame(frame, source="<table>", method=None):
             f"(found: {', '.join(map(repr, frame.columns)) or 'no columns'})",
             source=source,
         )
-    notes = []
+    file = str(source)
+    frame, file_rows, selection, source = _select_method(frame, method, source)
+    if len(frame) == 0:
+        raise InputError("has a header but no data rows", source=source)
+    cols, any_percent_sign = _finite_columns(frame, source, file_rows)
+    idx, percent, notes = _as_fractions(pd.DataFrame({c: cols[c] for c in INDEX_COLUMNS}),
+                                        any_percent_sign, source, file_rows)
+    macro = pd.DataFrame({c: cols[c] for c in MACRO_COLUMNS if c in cols})
+    label_names = [c for c in ("snapshot", "method") if c in frame.columns]
+    labels = frame[label_names].reset_index(drop=True)
+    if "axial_strain" in macro.columns:
+        labels = labels.assign(axial_strain=macro["axial_strain"].to_numpy())
+    return IndexTable(
+        indexes=idx,
+        macro=macro,
+        labels=labels,
+        source=str(source),
+        index_unit="percent" if percent else "fraction",
+        notes=tuple(notes),
+        file=file,
+        selection=selection,
+    )
+
+
+def _select_method(frame, method, source):
+    """The rows of one loop method: ``(frame, file_rows, selection, source)``.
+
+    ``file_rows`` are the kept rows' data-row numbers in the file, so that a message names
+    the row the user can find; ``source`` then describes the selection too.
+    """
     file = str(source)
     selection = ()
-    # data-row numbers in the file, so that a message names the row the user can find
     file_rows = np.arange(1, len(frame) + 1)
     if "method" in frame.columns:
         methods = frame["method"].astype("string").str.strip()
@@ -190,9 +218,12 @@ def index_table_from_frame(frame, source="<table>", method=None):
             f"has no 'method' column, so rows of method {method!r} cannot be chosen",
             source=source,
         )
-    if len(frame) == 0:
-        raise InputError("has a header but no data rows", source=source)
+    return frame, file_rows, selection, source
 
+
+def _finite_columns(frame, source, file_rows):
+    """The index (and macro) columns as finite numbers, and whether an index value was
+    written with a ``%`` sign."""
     cols = {}
     any_percent_sign = False
     for name in INDEX_COLUMNS + tuple(c for c in MACRO_COLUMNS if c in frame.columns):
@@ -207,8 +238,12 @@ def index_table_from_frame(frame, source="<table>", method=None):
                 source=source,
             )
         cols[name] = values.reset_index(drop=True)
+    return cols, any_percent_sign
 
-    idx = pd.DataFrame({c: cols[c] for c in INDEX_COLUMNS})
+
+def _as_fractions(idx, percent_sign, source, file_rows):
+    """``(indexes as fractions, whether they were percentages, notes)``; see the Notes of
+    :func:`index_table_from_frame`."""
     if (idx.to_numpy() < 0).any():
         r, c = np.argwhere(idx.to_numpy() < 0)[0]
         raise InputError(
@@ -216,29 +251,14 @@ def index_table_from_frame(frame, source="<table>", method=None):
             f"{file_rows[r]}",
             source=source,
         )
-    percent = any_percent_sign or float(idx.to_numpy().max()) > _FRACTION_MAX
-    if percent:
-        if float(idx.to_numpy().max()) > 100.0 + 1e-4:
-            raise InputError(
-                f"an index value is above 100 % ({idx.to_numpy().max():g})", source=source
-            )
-        idx = idx / 100.0
-        notes.append("index values read as percentages and converted to fractions")
-    macro = pd.DataFrame({c: cols[c] for c in MACRO_COLUMNS if c in cols})
-    label_names = [c for c in ("snapshot", "method") if c in frame.columns]
-    labels = frame[label_names].reset_index(drop=True)
-    if "axial_strain" in macro.columns:
-        labels = labels.assign(axial_strain=macro["axial_strain"].to_numpy())
-    return IndexTable(
-        indexes=idx,
-        macro=macro,
-        labels=labels,
-        source=str(source),
-        index_unit="percent" if percent else "fraction",
-        notes=tuple(notes),
-        file=file,
-        selection=selection,
-    )
+    percent = percent_sign or float(idx.to_numpy().max()) > _FRACTION_MAX
+    if not percent:
+        return idx, False, []
+    if float(idx.to_numpy().max()) > 100.0 + 1e-4:
+        raise InputError(
+            f"an index value is above 100 % ({idx.to_numpy().max():g})", source=source
+        )
+    return idx / 100.0, True, ["index values read as percentages and converted to fractions"]
 
 
 def read_index_table(path, method=None):
