@@ -11,10 +11,12 @@ Snapshots are written for OVITO or ParaView by :mod:`mesoloop.export` (formerly
 
 from .biaxial import HISTORY_COLUMNS, BiaxialResult, record_strains, run_biaxial, system_from_config
 from .engine import WALL_NAMES, BlowUpError, DEMSystem, Measurement, critical_time_step
+from .interface import EngineParameters
 from .sample import make_sample
 
 __all__ = [
     "DEMSystem",
+    "EngineParameters",
     "Measurement",
     "BlowUpError",
     "critical_time_step",
