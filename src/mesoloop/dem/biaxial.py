@@ -38,6 +38,7 @@ and on SIGINT/SIGTERM; :func:`run_biaxial` with ``resume=True`` carries on from 
 repeats the history of a run that was never stopped, bit for bit.
 """
 
+import contextlib
 import math
 import signal
 import threading
@@ -508,7 +509,7 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     engine = run_engine(engine, run_dir, resume)
     engine_cls = _engine_class(engine)  # an unknown or missing engine is refused first
     writes = engine_cls.writes_files()
-    lock = rundir.RunLock(run_dir, "simulate") if writes else _NoLock()
+    lock = rundir.RunLock(run_dir, "simulate") if writes else contextlib.nullcontext()
     if resume:
         if start_from is not None:
             raise InputError("a resumed run keeps its packing; start_from is for new runs",
@@ -614,14 +615,6 @@ def _read_checkpoint(run_dir, writes):
             f"({_config_difference(saved, config)}); restore it or start a new run",
             config_path)
     return st, config
-
-
-class _NoLock:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def _run(driver, config, max_steps, progress, t_start):
