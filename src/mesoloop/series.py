@@ -82,6 +82,36 @@ def _snapshot_arrays(net, macro_row):
     return arrays
 
 
+def _macro_by_step(macro, frames):
+    """The user's macro table by step, every frame's step in it once."""
+    table = read_macro_table(macro)
+    steps = [f.step for f in frames]
+    dup = sorted({s for s in steps if steps.count(s) > 1})
+    if dup:
+        raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
+                         "inputs, so the macro table cannot be joined by step", macro)
+    missing = [s for s in steps if s not in table]
+    if missing:
+        more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
+        raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    return table
+
+
+def _write_snapshots(out, nets, table):
+    """The frames as a run's snapshots (``OUT/snapshots/``, with their index.csv)."""
+    index_rows = []
+    for k, net in enumerate(nets):
+        row = table[net.meta["step"]] if table is not None else {}
+        path = rundir.snapshot_path(out, k)
+        rundir.write_snapshot(path, _snapshot_arrays(net, row))
+        index_rows.append({"file": path.name, "step": net.meta["step"],
+                           "time": np.nan if net.meta.get("time") is None
+                           else net.meta["time"],
+                           **{c: row.get(c, np.nan) for c in _MACRO}})
+    write_csv(out / rundir.SNAPSHOT_INDEX,
+              pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+
+
 def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
                    progress=False, *, px_per_diameter=20.0, line_width=2.0, **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
@@ -133,17 +163,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
     frames = list_frames(fmt, inputs, **options)
     if not frames:
         raise InputError("hold no frame", " ".join(map(str, inputs)))
-    table = read_macro_table(macro) if macro is not None else None
-    if table is not None:
-        steps = [f.step for f in frames]
-        dup = sorted({s for s in steps if steps.count(s) > 1})
-        if dup:
-            raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
-                             "inputs, so the macro table cannot be joined by step", macro)
-        missing = [s for s in steps if s not in table]
-        if missing:
-            more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
-            raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    table = _macro_by_step(macro, frames) if macro is not None else None
     # every frame is read before anything is written, so that bad input leaves no files
     nets = []
     bar = progress_bar(total=len(frames), desc="frames", unit="frame", enabled=progress)
@@ -157,18 +177,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
     from .pipeline import analyse_run
 
     with rundir.RunLock(out, "analyse"):
-        paths, index_rows = [], []
-        for k, net in enumerate(nets):
-            row = table[net.meta["step"]] if table is not None else {}
-            path = rundir.snapshot_path(out, k)
-            rundir.write_snapshot(path, _snapshot_arrays(net, row))
-            paths.append(path)
-            index_rows.append({"file": path.name, "step": net.meta["step"],
-                               "time": np.nan if net.meta.get("time") is None
-                               else net.meta["time"],
-                               **{c: row.get(c, np.nan) for c in _MACRO}})
-        write_csv(out / rundir.SNAPSHOT_INDEX,
-                  pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+        _write_snapshots(out, nets, table)
         # the frames are now a run's snapshots: the run's own analysis does the rest
         return analyse_run(out, images=images, px_per_diameter=px_per_diameter,
                            line_width=line_width, progress=progress, jobs=jobs, dask=dask,

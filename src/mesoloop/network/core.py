@@ -81,31 +81,7 @@ class ContactNetwork:
             raise InputError(f"radius of particle {k} is {self.radii[k]:g}, must be > 0",
                              source)
 
-        c = np.asarray(contacts)
-        if c.size == 0:
-            c = np.zeros((0, 2), dtype=np.int64)
-        if c.ndim != 2 or c.shape[1] != 2:
-            raise InputError(f"contacts must have shape (M, 2), got {c.shape}", source)
-        if not np.issubdtype(c.dtype, np.integer):
-            if not np.all(np.isfinite(c)) or not np.all(c == np.round(c)):
-                raise InputError("contacts must be integer particle indices", source)
-        c = np.ascontiguousarray(c, dtype=np.int64)
-        if len(c):
-            bad = np.flatnonzero((c < 0).any(axis=1) | (c >= n).any(axis=1))
-            if len(bad):
-                raise InputError(f"contact {bad[0]} refers to particle index "
-                                 f"{c[bad[0]].tolist()} outside 0..{n - 1}", source)
-            selfc = np.flatnonzero(c[:, 0] == c[:, 1])
-            if len(selfc):
-                raise InputError(f"contact {selfc[0]}: particle {c[selfc[0], 0]} is in contact "
-                                 "with itself", source)
-            key = np.sort(c, axis=1)
-            _, first, counts = np.unique(key[:, 0] * n + key[:, 1], return_index=True,
-                                         return_counts=True)
-            if counts.max() > 1:
-                k = int(np.sort(first[counts > 1])[0])
-                raise InputError(f"contact {key[k].tolist()} is given more than once", source)
-        self.contacts = c
+        self.contacts = c = _checked_contacts(contacts, n, source)
         m = len(c)
 
         self.normal_force = None if normal_force is None else \
@@ -117,37 +93,11 @@ class ContactNetwork:
             if arr is not None and len(arr) != m:
                 raise InputError(f"{name} has {len(arr)} values for {m} contacts", source)
 
-        if ids is None:
-            self.ids = np.arange(n, dtype=np.int64)
-        else:
-            self.ids = np.asarray(ids, dtype=np.int64)
-            if self.ids.shape != (n,):
-                raise InputError(f"ids must have shape ({n},), got {self.ids.shape}", source)
-            uniq, counts = np.unique(self.ids, return_counts=True)
-            if len(uniq) != n:
-                raise InputError(f"particle id {uniq[counts > 1][0]} appears more than once",
-                                 source)
-
-        if cell is None:
-            self.cell = None
-        else:
-            cell = np.asarray(cell, dtype=np.float64)
-            if cell.shape != (2,) or not np.all(np.isfinite(cell)) or cell.min() <= 0:
-                raise InputError(f"periodic cell must be two positive lengths, got {cell}",
-                                 source)
-            self.cell = cell
+        self.ids = np.arange(n, dtype=np.int64) if ids is None else \
+            _checked_ids(ids, n, source)
+        self.cell = None if cell is None else _checked_cell(cell, source)
         self.shear_shift = float(shear_shift)
-
-        if normals is None:
-            self.normals = None
-        else:
-            nrm = _as_float_array(normals, "normals", (2,), source)
-            if len(nrm) != m:
-                raise InputError(f"normals has {len(nrm)} rows for {m} contacts", source)
-            norm = np.hypot(nrm[:, 0], nrm[:, 1])
-            if m and np.abs(norm - 1).max() > 1e-3:
-                raise InputError("normals must be unit vectors", source)
-            self.normals = nrm / np.where(norm > 0, norm, 1)[:, None]
+        self.normals = None if normals is None else _checked_normals(normals, m, source)
 
         self._check_magnitudes()
         self.branch_vectors = self._branch_vectors()
@@ -309,3 +259,63 @@ def rattler_mask(contacts, n_particles):
     from ._kernels import prune
 
     return prune(int(n_particles), np.ascontiguousarray(contacts))
+
+
+# -- the constructor's checks ------------------------------------------------------------
+
+def _checked_contacts(contacts, n, source):
+    """Contacts as an (M, 2) int64 array of distinct pairs of distinct indices in 0..n-1."""
+    c = np.asarray(contacts)
+    if c.size == 0:
+        c = np.zeros((0, 2), dtype=np.int64)
+    if c.ndim != 2 or c.shape[1] != 2:
+        raise InputError(f"contacts must have shape (M, 2), got {c.shape}", source)
+    if not np.issubdtype(c.dtype, np.integer):
+        if not np.all(np.isfinite(c)) or not np.all(c == np.round(c)):
+            raise InputError("contacts must be integer particle indices", source)
+    c = np.ascontiguousarray(c, dtype=np.int64)
+    if not len(c):
+        return c
+    bad = np.flatnonzero((c < 0).any(axis=1) | (c >= n).any(axis=1))
+    if len(bad):
+        raise InputError(f"contact {bad[0]} refers to particle index "
+                         f"{c[bad[0]].tolist()} outside 0..{n - 1}", source)
+    selfc = np.flatnonzero(c[:, 0] == c[:, 1])
+    if len(selfc):
+        raise InputError(f"contact {selfc[0]}: particle {c[selfc[0], 0]} is in contact "
+                         "with itself", source)
+    key = np.sort(c, axis=1)
+    _, first, counts = np.unique(key[:, 0] * n + key[:, 1], return_index=True,
+                                 return_counts=True)
+    if counts.max() > 1:
+        k = int(np.sort(first[counts > 1])[0])
+        raise InputError(f"contact {key[k].tolist()} is given more than once", source)
+    return c
+
+
+def _checked_ids(ids, n, source):
+    ids = np.asarray(ids, dtype=np.int64)
+    if ids.shape != (n,):
+        raise InputError(f"ids must have shape ({n},), got {ids.shape}", source)
+    uniq, counts = np.unique(ids, return_counts=True)
+    if len(uniq) != n:
+        raise InputError(f"particle id {uniq[counts > 1][0]} appears more than once", source)
+    return ids
+
+
+def _checked_cell(cell, source):
+    cell = np.asarray(cell, dtype=np.float64)
+    if cell.shape != (2,) or not np.all(np.isfinite(cell)) or cell.min() <= 0:
+        raise InputError(f"periodic cell must be two positive lengths, got {cell}", source)
+    return cell
+
+
+def _checked_normals(normals, m, source):
+    """Unit normals, one per contact (normalised again: the files keep a few digits)."""
+    nrm = _as_float_array(normals, "normals", (2,), source)
+    if len(nrm) != m:
+        raise InputError(f"normals has {len(nrm)} rows for {m} contacts", source)
+    norm = np.hypot(nrm[:, 0], nrm[:, 1])
+    if m and np.abs(norm - 1).max() > 1e-3:
+        raise InputError("normals must be unit vectors", source)
+    return nrm / np.where(norm > 0, norm, 1)[:, None]
