@@ -16,12 +16,11 @@ SRC = Path(mesoloop.__file__).parent
 
 #: The stages that drive the analysis (and the entry points): nothing below imports them.
 UPPER = {"pipeline", "series", "report", "cli", "ensemble"}
-#: Above the analysis too, but not named by the rule: the exporter (snapshots as networks
-#: for ParaView), the ``python -m mesoloop`` entry point and the test helpers.
-ABOVE = {"export", "__main__", "testing"}
-#: The analysis modules named in the design; every other top-level module is held to the
-#: same rule (a new ``rigidity``, ``chains`` or ``transitions`` module is covered the day
-#: it is added).
+#: ``python -m mesoloop``: the command line itself.
+ENTRY = {"__main__"}
+#: The analysis modules named in the design; every other top-level module (the exporter,
+#: the run directory, the helpers) is held to the same rule, and a new ``rigidity``,
+#: ``chains`` or ``transitions`` module is covered the day it is added.
 NAMED = {"dem", "network", "image", "stats", "indexes", "fabric"}
 
 
@@ -31,10 +30,10 @@ def _top(path, root=SRC):
     return rel.parts[0]
 
 
-def _lower_modules():
+def _held_modules():
     tops = {p.stem for p in SRC.glob("*.py")} | {p.name for p in SRC.iterdir()
                                                  if (p / "__init__.py").is_file()}
-    return sorted(tops - UPPER - ABOVE - {"__init__"})
+    return sorted(tops - UPPER - ENTRY - {"__init__"})
 
 
 def _package(path, root=SRC):
@@ -73,7 +72,7 @@ def violations(root=SRC):
     """``file:line imports mesoloop.X`` for every import of an upper stage below it."""
     bad = []
     for path in sorted(root.rglob("*.py")):
-        if _top(path, root) in UPPER | ABOVE:
+        if _top(path, root) in UPPER | ENTRY:
             continue  # the package's own __init__ is checked: every import runs it
         for line, name in imported(path, root):
             parts = name.split(".")
@@ -83,10 +82,10 @@ def violations(root=SRC):
 
 
 def test_the_analysis_modules_are_all_held_to_the_rule():
-    lower = _lower_modules()
-    assert NAMED <= set(lower), f"named analysis modules missing: {NAMED - set(lower)}"
-    # the rule is a pattern, not a list: every module not named above is below
-    assert not set(lower) & (UPPER | ABOVE)
+    held = _held_modules()
+    assert NAMED <= set(held), f"named analysis modules missing: {NAMED - set(held)}"
+    # the rule is a pattern, not a list: every module but the stages is held to it
+    assert {"export", "rundir"} <= set(held) and not set(held) & (UPPER | ENTRY)
 
 
 def test_no_analysis_module_imports_a_stage():
