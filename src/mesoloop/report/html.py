@@ -21,6 +21,7 @@ import pandas as pd
 from .. import rundir
 from .._io import atomic_path, write_bytes
 from .._tables import read_table
+from ..config import read_analysis
 from ..errors import InputError
 from . import figures, summary
 
@@ -672,7 +673,8 @@ def write_report(run_dir, *, method=None, partial=False):
     run_dir : path
     method : str, optional
         Which method's indexes to plot in Figures 12-15 and Table 2 (default: the one the
-        statistics used, else ``image``, else the first in the table).
+        statistics used, else the run's ``analysis.method``; ``"auto"`` is
+        :func:`mesoloop.rundir.default_method`: ``image``, else ``graph_junctions``).
     partial : bool
         Draw the page without ``indexes.csv``.
 
@@ -699,7 +701,7 @@ def write_report(run_dir, *, method=None, partial=False):
     if indexes is None and not partial:
         raise InputError(f"has no {rundir.INDEXES}, so the report would lack every loop "
                          f"figure; analyse the run first (mesoloop analyse {run})", run)
-    method, sel = _report_method(indexes, pca, method)
+    method, sel = _report_method(run, indexes, pca, method)
     page = _Page(run)
     _summary_section(page, run, history, indexes, method, reg)
     if sel is not None and len(sel):
@@ -719,16 +721,18 @@ def write_report(run_dir, *, method=None, partial=False):
     return run / rundir.REPORT
 
 
-def _report_method(indexes, pca, method):
-    """The method the figures show (asked, else the statistics', else ``image``, else the
-    table's first) and its rows by axial strain."""
+def _report_method(run, indexes, pca, method):
+    """The method the figures show (asked, else the statistics', else the run's analysis
+    parameters', else :func:`mesoloop.rundir.default_method` of the table's) and its rows
+    by axial strain."""
     if method is None and pca is not None:
         method = (pca.get("provenance", {}).get("parameters", {}) or {}).get("method")
+    if method is None:
+        method = read_analysis(run).method
     if indexes is None or "method" not in indexes:
         return method, indexes
     methods = list(dict.fromkeys(indexes["method"]))
-    method = method if method in methods else (rundir.IMAGE if rundir.IMAGE in methods
-                                               else methods[0])
+    method = method if method in methods else rundir.default_method(methods)
     return method, indexes[indexes["method"] == method].sort_values("axial_strain")
 
 
