@@ -23,6 +23,7 @@ Conventions (the project's design notes): SI units, compression positive, axial 
 positive in compression, volumetric strain positive for dilation, q = sigma1 - sigma3.
 """
 
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,7 +37,7 @@ __all__ = [
     "CONFIG", "HISTORY", "SNAPSHOTS_DIR", "SNAPSHOT_INDEX", "CHECKPOINT_DIR", "CHECKPOINT",
     "SIMULATION_META", "IMAGES_DIR", "LOOPS_DIR", "INDEXES", "INDEXES_META", "STATS_DIR", "PCA_FILE",
     "REGRESSION_FILE", "PCA", "REGRESSION", "GRAPH", "GRAPH_JUNCTIONS", "IMAGE", "IMAGE_BENDS",
-    "REPORT", "FIGURES_DIR", "LOCK", "DEM_PHASES",
+    "REPORT", "FIGURES_DIR", "LOCK", "LOCK_OWNER", "DEM_PHASES",
     "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
     "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS", "default_method",
@@ -71,6 +72,9 @@ REPORT = "report.html"
 FIGURES_DIR = "figures"
 #: The lock file a writing command holds for its whole life.
 LOCK = ".mesoloop.lock"
+#: Beside it while it is held: which command holds it (``mesoloop simulate, pid 123``),
+#: for the message a second writer gets.
+LOCK_OWNER = ".mesoloop.owner"
 
 # -- history.csv ------------------------------------------------------------------------
 #: Columns of ``history.csv``, in order (see :mod:`mesoloop.dem.biaxial` for each measure).
@@ -364,17 +368,41 @@ def list_snapshots(run_dir, *, empty_ok=False):
 
 
 # -- ownership ----------------------------------------------------------------------------
-_HELD = {}  # resolved run folder -> [file object, depth]: re-entrant within one process
+_HELD = {}  # resolved run folder -> [file lock, depth]: re-entrant within one process
+
+
+def _file_lock(path):
+    """A :class:`filelock.FileLock` on ``path``: ``flock`` on Linux and macOS, ``msvcrt``
+    on Windows; a lock file's existence (filelock's soft lock) where neither exists."""
+    import warnings
+
+    with warnings.catch_warnings():
+        # filelock says once, on import, that it has only its soft lock: the lock works
+        # all the same, and a command's output is no place for the remark
+        warnings.simplefilter("ignore")
+        import filelock
+    return filelock.FileLock(str(path)), filelock.Timeout
 
 
 class RunLock:
     """An exclusive lock on a run directory for the life of a writing command.
 
-    ``with RunLock(run_dir, "simulate"):`` creates the folder if needed and takes an
-    ``fcntl`` lock on ``RUN/.mesoloop.lock``; a second process asking for it gets one
-    :class:`InputError` naming the process that holds it. The lock is re-entrant within a
-    process (``mesoloop run`` holds it while its stages take it again) and is released by
-    the system when the process dies, so a killed run never leaves a stale lock.
+    ``with RunLock(run_dir, "simulate"):`` creates the folder if needed and takes a lock on
+    ``RUN/.mesoloop.lock`` (:mod:`filelock`: ``flock`` on Linux and macOS, ``msvcrt`` on
+    Windows); a second process asking for it gets one :class:`InputError` naming the
+    command that holds it (written in ``RUN/.mesoloop.owner`` while it is held). The lock
+    is re-entrant within a process (``mesoloop run`` holds it while its stages take it
+    again) and is released by the system when the process dies, so a killed run never
+    leaves a stale lock (on a system with neither lock, filelock's soft lock, a file's
+    existence, is what stays after a kill: remove ``RUN/.mesoloop.lock`` by hand).
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory (created if missing).
+    command : str
+        The command that takes it (``"simulate"``, ``"analyse"``), named to a second
+        writer.
     """
 
     def __init__(self, run_dir, command):
@@ -383,7 +411,6 @@ class RunLock:
         self.created = False
 
     def __enter__(self):
-        import fcntl
         import os
 
         key = self.run_dir.resolve()
@@ -396,20 +423,21 @@ class RunLock:
         self.created = not self.run_dir.exists()
         _io._mkdir(self.run_dir)
         self.lock_created = not (self.run_dir / LOCK).exists()
-        fh = open(self.run_dir / LOCK, "a+")
+        lock, timeout = _file_lock(self.run_dir / LOCK)
         try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.seek(0)
-            who = fh.read().strip() or "another process"
-            fh.close()
+            lock.acquire(timeout=0)
+        except timeout:
+            try:
+                who = (self.run_dir / LOCK_OWNER).read_text(errors="replace").strip()
+            except OSError:
+                who = ""
+            who = who or "another process"
             raise InputError(f"is in use by another mesoloop command ({who}); wait for it to "
                              "end or choose another folder", self.run_dir) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"mesoloop {self.command}, pid {os.getpid()}\n")
-        fh.flush()
-        _HELD[key] = [fh, 1]
+        # plain bytes, '\n' on every system: the message reads the same everywhere
+        (self.run_dir / LOCK_OWNER).write_bytes(
+            f"mesoloop {self.command}, pid {os.getpid()}\n".encode())
+        _HELD[key] = [lock, 1]
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -418,12 +446,21 @@ class RunLock:
         held[1] -= 1
         if held[1] == 0:
             del _HELD[key]
+            # the owner's name goes first, so that the next holder's is never removed
+            (self.run_dir / LOCK_OWNER).unlink(missing_ok=True)
             if exc_type is not None and self.lock_created and not _is_run(self.run_dir):
-                # a refused command leaves a user's folder as it found it
-                (self.run_dir / LOCK).unlink(missing_ok=True)
+                # a refused command leaves a user's folder as it found it: the lock file
+                # goes while still held where the system allows it (not on Windows, whose
+                # lock filelock removes on release)
+                with contextlib.suppress(OSError):
+                    (self.run_dir / LOCK).unlink()
+                held[0].release()
+                with contextlib.suppress(OSError):
+                    (self.run_dir / LOCK).unlink(missing_ok=True)
                 if self.created and not any(self.run_dir.iterdir()):
                     self.run_dir.rmdir()
-            held[0].close()  # closing the file releases the lock
+            else:
+                held[0].release()
         return False
 
 
@@ -466,7 +503,7 @@ def check_new_run(run_dir):
     if (run / CONFIG).exists() or (run / CHECKPOINT_DIR).exists():
         raise InputError("already holds a run; choose another directory or resume it "
                          "(--resume)", run)
-    others = sorted(p.name for p in run.iterdir() if p.name != LOCK)
+    others = sorted(p.name for p in run.iterdir() if p.name not in (LOCK, LOCK_OWNER))
     if others:
         shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
         raise InputError(f"is not empty ({shown}) and holds no mesoloop run; a new run "

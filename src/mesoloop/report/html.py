@@ -112,7 +112,7 @@ def _sigma0(run):
     if not path.is_file():
         return None
     try:
-        conf = tomllib.loads(path.read_text())
+        conf = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError:
         return None
     stack = [conf]
