@@ -387,6 +387,10 @@ def test_rigidlibrary_simulation_as_rigidlibrary_counts_it(shared_dir):
     key = {tuple(sorted(p)): bool(f) for p, f in zip(raw[:, :2].astype(int), raw[:, 4])}
     sliding = np.array([key[tuple(sorted(net.ids[p]))] for p in net.contacts])
     rc = rigid_clusters(net, sliding=sliding)
+    # the reader keeps the flags, and the game takes them by default
+    assert np.array_equal(net.meta["sliding"], sliding)
+    assert rigid_clusters(net).conventions["sliding"] == "the data's own sliding flags"
+    assert rigid_clusters(net).floppy_modes == rc.floppy_modes
     assert rc.n_constraints == 2 * 1928 - int(raw[:, 4].sum()) == 3315
     assert rc.floppy_modes == 87 and rc.n_redundant == 330
     assert rc.cluster_particles.tolist() == [996] and rc.cluster_contacts[0] == 1928

@@ -226,11 +226,11 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     friction : float, optional
         Coulomb coefficient mu of the contacts, for the sliding test from the forces.
     sliding : array_like of bool, shape (M,), optional
-        Which contacts slide, given outright (it overrides ``friction``). Default: the
-        network's own flags where its reader gave them (``network.meta['sliding']``,
-        e.g. RigidLibrary's simulation files), else from the forces: a contact slides when
-        ``|shear_force| >= friction * normal_force * (1 - sliding_tolerance)``; with no
-        ``friction`` or no forces no contact slides.
+        Which contacts slide, given outright (it overrides ``friction``). Default: with
+        ``friction``, from the forces: a contact slides when
+        ``|shear_force| >= friction * normal_force * (1 - sliding_tolerance)``; without it,
+        the network's own flags where its reader gave them (``network.meta['sliding']``,
+        e.g. RigidLibrary's simulation files), else no contact slides.
     sliding_tolerance : float
         Relative tolerance of the sliding test (default 1e-6), so that a force written at
         the Coulomb limit and rounded counts as sliding.
@@ -442,7 +442,7 @@ def _sliding(network, frictional, friction, sliding, tol):
                              f"{s.shape}", network.source)
         return s.astype(bool), "given"
     flags = network.meta.get("sliding") if isinstance(network.meta, dict) else None
-    if flags is not None and np.shape(flags) == (m,):
+    if friction is None and flags is not None and np.shape(flags) == (m,):
         return np.asarray(flags, dtype=bool), "the data's own sliding flags"
     if friction is None or network.normal_force is None or network.shear_force is None:
         return np.zeros(m, dtype=bool), "none (no friction coefficient or no forces given)"

@@ -1314,7 +1314,7 @@ def _read_datasim(ppath, cpath):
     pf = read_table(ppath, what="RigidLibrary positions file", header=False, sep=None,
                     numeric=(0, 1), integer=(6,))
     cf = read_table(cpath, what="RigidLibrary contacts file", header=False, sep=None,
-                    integer=(0, 1), numeric=(2, 3, 5, 6))
+                    integer=(0, 1), numeric=(2, 3, 4, 5, 6))
     if pf.shape[1] < 2:
         raise InputError("needs at least columns x, y", ppath)
     if cf.shape[1] < 6:
@@ -1327,8 +1327,9 @@ def _read_datasim(ppath, cpath):
     nrm = cf[[2, 3]].to_numpy(dtype=np.float64)
     fn = cf[5].to_numpy(dtype=np.float64)
     ft = cf[6].to_numpy(dtype=np.float64) if cf.shape[1] > 6 else np.zeros(len(cf))
-    pairs, (nx, ny, fn, ft), n_wall, n_merged = _merge_contacts(
-        ci, cj, pid, ppath, cpath, [nrm[:, 0], nrm[:, 1], fn, ft])
+    slide = cf[4].to_numpy(dtype=np.float64)
+    pairs, (nx, ny, fn, ft, slide), n_wall, n_merged = _merge_contacts(
+        ci, cj, pid, ppath, cpath, [nrm[:, 0], nrm[:, 1], fn, ft, slide])
     nrm = np.column_stack([nx, ny])
     if not parf.is_file():
         raise InputError("Parameters_final.dat with boxVec1x and boxVec2y is needed for the "
@@ -1344,6 +1345,8 @@ def _read_datasim(ppath, cpath):
                                key_float(params, "radius", parf, default=1.0, positive=True))
     net = ContactNetwork(pos, rad, pairs, ids=pid, normal_force=fn, shear_force=ft,
                          cell=cell, shear_shift=shift, normals=nrm, source=str(ppath))
+    # the file's own sliding flag (at the Coulomb limit), which rigid_clusters uses
+    net.meta = {"sliding": slide != 0}
     return _finish(net, n_wall, n_merged)
 
 
