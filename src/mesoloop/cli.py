@@ -294,6 +294,25 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 # image
 # ---------------------------------------------------------------------------------------
 
+def _image_summary_line(row, invert):
+    """One line per image: its loops by type, and which lines were used; never 'nan%'."""
+    from .rundir import LOOP_TYPES, NUMBER_COLUMNS
+
+    lines = row.get("_lines", "")
+    if row.get("_fallback"):
+        lines += "; taking the dark lines found none"
+    small = f" (+{row['n_small']} under 3 sides)" if row.get("n_small") else ""
+    if row["n_loops"] == 0:
+        hint = ("the line colour (--lines red, --lines '#rrggbb', --lines colormap or "
+                "--lines auto)")
+        if invert is None:
+            hint += " or the polarity (--invert / --no-invert)"
+        return (f"{row['stem']}: no loops found{small} (lines: {lines}); try {hint}")
+    return (f"{row['stem']}: {row['n_loops']} loops{small} ({row['sides_definition']} "
+            f"sides; lines: {lines}): " + ", ".join(
+                f"{t} {100 * row[c]:.1f}%" for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
+
+
 @main.command("image")
 @click.argument("images", nargs=-1, required=True)
 @click.option("-o", "--out", required=True, type=click.Path(file_okay=False),
@@ -320,9 +339,27 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 @click.option("--flatten", type=int, default=None, metavar="PX",
               help="Even out uneven illumination first (background window in pixels, "
                    "more than twice the line width).")
-@click.option("--truth", type=click.Path(exists=True),
+@click.option("--lines", "line_colour", default=None, metavar="COLOUR",
+              help="Take the lines by their colour: a name (red, tab:blue, ...), #rrggbb, "
+                   "'colormap' (any saturated colour on grey or white) or 'auto' (the "
+                   "colour whose pixels form the largest network of straight lines). "
+                   "Default: by darkness, then 'auto' where that finds no loop.")
+@click.option("--tolerance", type=float, default=None, metavar="DEG",
+              help="Hue tolerance of --lines COLOUR in degrees (default 30).")
+@click.option("--max-gap", type=float, default=None, metavar="PX",
+              help="Longest gap bridged in lines taken by colour (default 4 line widths).")
+@click.option("--crop", default=None, metavar="X0,Y0,X1,Y1",
+              help="Only lines inside this box of pixels count (a figure's frame, axes "
+                   "and margins left out). Lines taken by colour are cropped to the "
+                   "network's own box by default.")
+@click.option("--truth", default=None,
               help="Contact data of the image (a snapshot .npz, or a folder with "
-                   "<stem>.npz): adds evaluation.json/csv and corner scores.")
+                   "<stem>.npz; with --truth-format, that format's input, e.g. a PeGS2 "
+                   "*_contacts.mat): adds evaluation.json/csv and corner scores.")
+@click.option("--truth-format", default=None,
+              help="Format of --truth (any of 'mesoloop formats', e.g. pegs): loop counts "
+                   "are compared, and per loop through a similarity transform fitted "
+                   "from the particle centres at the image's junctions.")
 @click.option("--truth-px-per-m", type=float, default=None,
               help="Scale the image was rendered at (as for 'mesoloop render'); not needed "
                    "for images that mesoloop wrote, which hold their pixel mapping.")
@@ -334,37 +371,73 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 @_progress_option
 @_jobs_options
 def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_border,
-              min_area, probe, flatten, truth, truth_px_per_m, truth_px_per_diameter,
-              truth_margin, progress, jobs, dask_address):
+              min_area, probe, flatten, line_colour, tolerance, max_gap, crop, truth,
+              truth_format, truth_px_per_m, truth_px_per_diameter, truth_margin, progress,
+              jobs, dask_address):
     """Contact loops of contact-network IMAGES (files or glob patterns) by the Q-Y technique.
 
     A bad image gets one error line and is skipped; the exit code is 2 if any failed.
     """
     from .image.output import process_images
 
+    from .image.colour import parse_lines
+
     truth_fn = None
+    colour_opts = {}
+    if line_colour is not None:
+        parse_lines(line_colour)  # a bad colour is one error line before any image
+        colour_opts["colour"] = line_colour
+    if tolerance is not None:
+        colour_opts["tolerance"] = tolerance
+    if max_gap is not None:
+        if not max_gap > 0:
+            raise InputError(f"--max-gap must be a positive number of pixels, not "
+                             f"{max_gap:g}", "--max-gap")
+        colour_opts["max_gap"] = max_gap
+    if crop is not None:
+        try:
+            colour_opts["crop"] = tuple(int(v) for v in crop.split(","))
+        except ValueError:
+            colour_opts["crop"] = None
+        if colour_opts["crop"] is None or len(colour_opts["crop"]) != 4:
+            raise InputError(f"--crop needs four whole numbers X0,Y0,X1,Y1, not {crop!r}",
+                             "--crop")
     if truth is not None:
         import functools
 
-        from .image.evaluate import truth_from_snapshot
+        from .image.evaluate import truth_from_registry, truth_from_snapshot
 
         # a partial of a module-level function: picklable for --jobs and --dask
-        truth_fn = functools.partial(truth_from_snapshot, truth, px_per_m=truth_px_per_m,
-                                     px_per_diameter=truth_px_per_diameter,
-                                     margin_px=truth_margin)
+        if truth_format is not None:
+            from .network.formats import format_names
+
+            if truth_format.lower() not in format_names():
+                raise InputError(f"unknown format {truth_format!r}; the formats are "
+                                 f"{', '.join(format_names())}", "--truth-format")
+            truth_fn = functools.partial(truth_from_registry, truth, fmt=truth_format,
+                                         px_per_m=truth_px_per_m,
+                                         px_per_diameter=truth_px_per_diameter,
+                                         margin_px=truth_margin)
+        else:
+            if not os.path.exists(truth):
+                raise InputError(f"{truth}: no such file or folder", "--truth")
+            truth_fn = functools.partial(truth_from_snapshot, truth,
+                                         px_per_m=truth_px_per_m,
+                                         px_per_diameter=truth_px_per_diameter,
+                                         margin_px=truth_margin)
+    elif truth_format is not None:
+        raise InputError("--truth-format names the format of --truth, which is not given",
+                         "--truth-format")
 
     lines = "auto" if invert is None else ("light" if invert else "dark")
     rows, failures = process_images(
         images, out, truth=truth_fn, steps=steps, compare=compare,
         include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
         dask=dask_address, as_frame=False, lines=lines,
-        min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten)
-    from .rundir import LOOP_TYPES, NUMBER_COLUMNS
-
+        min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten,
+        **colour_opts)
     for row in rows:
-        click.echo(f"{row['stem']}: {row['n_loops']} loops ({row['sides_definition']} "
-                   "sides): " + ", ".join(f"{t} {100 * row[c]:.1f}%"
-                                          for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
+        click.echo(_image_summary_line(row, invert))
     if rows:
         click.echo(f"wrote {len(rows)} image(s) to {out} (indexes.csv)")
     if failures:

@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
-from mesoloop.image import _kernels, detect_polarity, label_domains, recognize
+from mesoloop.image import _kernels, as_contact_image, detect_polarity, label_domains, recognize
 from mesoloop.image.corners import merge_corners
 from mesoloop.image.output import _png_bytes, overlay_image, write_results
 from mesoloop.image.segment import components
@@ -75,14 +75,26 @@ def test_label_domains_against_scipy(min_area):
         assert n == n_ref and np.array_equal(labels, ref) and np.array_equal(line, line_ref)
 
 
-def _polarity_reference(luma, maxval, min_area=8, crop=1024):
-    # the topological test written with scipy.ndimage (as the module once did)
+def _blocks(luma, k, reduce):
+    # k x k blocks by padding with the block's own edge values and reshaping
+    h, w = luma.shape
+    H, W = -(-h // k) * k, -(-w // k) * k
+    p = np.pad(luma, ((0, H - h), (0, W - w)), mode="edge")
+    return reduce(reduce(p.reshape(H // k, k, W // k, k), axis=3), axis=1)
+
+
+def _polarity_reference(luma, maxval, min_area=8, target=1024 * 1024):
+    # the topological test written with scipy.ndimage (as the module once did), on the
+    # whole image or its block minima / maxima
     from mesoloop.image.segment import otsu_threshold
 
     h, w = luma.shape
-    r0, c0 = max(0, (h - crop) // 2), max(0, (w - crop) // 2)
-    sub = luma[r0:r0 + crop, c0:c0 + crop]
-    high = sub > otsu_threshold(sub, nbins=maxval + 1)
+    t = otsu_threshold(luma, nbins=maxval + 1)
+    k = 1
+    while -(-h // k) * -(-w // k) > target:
+        k += 1
+    low = _blocks(luma, k, np.min) if k > 1 else luma
+    high = _blocks(luma, k, np.max) if k > 1 else luma
 
     def count(lab, n):
         return int((np.bincount(lab.ravel())[1:] >= min_area).sum()) if n else 0
@@ -93,7 +105,8 @@ def _polarity_reference(luma, maxval, min_area=8, crop=1024):
     def loops(mask):
         return count(*ndimage.label(ndimage.binary_erosion(mask, border_value=1)))
 
-    return not (loops(~high) / max(lines(high), 1) > loops(high) / max(lines(~high), 1))
+    lo, hi = low > t, high > t
+    return not (loops(~hi) / max(lines(hi), 1) > loops(lo) / max(lines(~lo), 1))
 
 
 def test_polarity_against_scipy_reference():
@@ -106,8 +119,29 @@ def test_polarity_against_scipy_reference():
     for img in images:
         for x in (img, 255 - img):
             assert detect_polarity(x, 255) == _polarity_reference(x, 255)
-    big = grid(3, 30, 500, 3)[2]  # the central crop of a larger image
-    assert detect_polarity(big, 255, crop=200) == _polarity_reference(big, 255, crop=200)
+    big = grid(3, 30, 500, 3)[2]  # judged through blocks of 3 x 3 pixels
+    for x in (big, 255 - big):
+        assert detect_polarity(x, 255, target=200 * 200) == \
+            _polarity_reference(x, 255, target=200 * 200)
+        assert detect_polarity(x, 255, target=200 * 200) == (x is big)
+
+
+def test_polarity_of_a_large_image_judged_whole():
+    # a network in one corner of a large white image: the central 1024 x 1024 pixels are
+    # all white (once refused as uniform, or read with the wrong polarity)
+    _, _, net = grid(5, 24, 10, 2)
+    canvas = np.full((1400, 1500), 255, np.uint8)
+    canvas[20:20 + net.shape[0], 30:30 + net.shape[1]] = net
+    assert (canvas[188:1212, 238:1262] == 255).all()
+    for x, dark in ((canvas, True), (255 - canvas, False)):
+        assert detect_polarity(x, 255) is dark
+        ci = as_contact_image(x)
+        assert ci.inverted is not dark
+    res = recognize(canvas)
+    ref = recognize(net)
+    assert res.n_loops == ref.n_loops == 25
+    assert np.array_equal(np.sort(res.columns["junction_sides"]),
+                          np.sort(ref.columns["junction_sides"]))
 
 
 def _merge_reference(ids, centroids, radius):

@@ -830,3 +830,24 @@ def merge_close_points(x, y, radius, cell_key, order, ncols, parent):
     for i in range(n):
         parent[i] = -parent[i] - 1
     return m
+
+
+@njit(cache=True)
+def block_minmax(values, k, out_min, out_max):
+    """Smallest and largest value of every k x k block of ``values`` (the last blocks of a
+    row or column hold what is left); ``out_*`` have shape (ceil(H / k), ceil(W / k))."""
+    h, w = values.shape
+    bh, bw = out_min.shape
+    for br in range(bh):
+        for bc in range(bw):
+            lo = values[br * k, bc * k]
+            hi = lo
+            for r in range(br * k, min(h, br * k + k)):
+                for c in range(bc * k, min(w, bc * k + k)):
+                    v = values[r, c]
+                    if v < lo:
+                        lo = v
+                    if v > hi:
+                        hi = v
+            out_min[br, bc] = lo
+            out_max[br, bc] = hi

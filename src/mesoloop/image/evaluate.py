@@ -219,3 +219,209 @@ def truth_from_snapshot(truth, image_path, result, *, px_per_m=None, px_per_diam
     return {"loops": find_loops(net), "world_to_pixel": rend.world_to_pixel,
             "px_per_m": rend.px_per_m,
             "corners": rend.world_to_pixel(true_corners(net))}
+
+
+def _umeyama(src, dst, reflect):
+    """Least-squares similarity dst ~ s R src + t (Umeyama 1991); R a rotation, or a
+    rotation times a reflection when ``reflect``."""
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - ms, dst - md
+    cov = b.T @ a / len(src)
+    u, sig, vt = np.linalg.svd(cov)
+    d = np.ones(2)
+    want = -1.0 if reflect else 1.0
+    if np.sign(np.linalg.det(u @ vt)) != want:
+        d[-1] = -1.0
+    rot = u @ np.diag(d) @ vt
+    var = (a ** 2).sum() / len(src)
+    s = float((sig * d).sum() / var) if var > 0 else 1.0
+    return s, rot, md - s * rot @ ms
+
+
+def fit_similarity(image_xy, data_xy, *, steps=120, iterations=30):
+    """The similarity transform (scale, rotation, reflection, shift) that carries a
+    network's junction particles onto an image's corners, without known pairs.
+
+    Both point sets are centred and scaled to unit RMS radius; every rotation in
+    ``360 / steps`` degree steps, with and without a reflection (image rows grow
+    downwards), is scored by the median distance from each corner to the nearest
+    particle; the best one is refined by iterated closest points (pairs that are each
+    other's nearest neighbour, least squares by :func:`_umeyama`).
+
+    Parameters
+    ----------
+    image_xy : ndarray, shape (P, 2)
+        Corners in the image (col, row), pixels.
+    data_xy : ndarray, shape (Q, 2)
+        Centres of the junction particles, the data's coordinates.
+
+    Returns
+    -------
+    dict
+        ``scale`` (pixels per data unit), ``rotation`` (2 x 2), ``shift`` (2,),
+        ``reflected``, ``pairs`` (points paired at the end), ``rms_px`` (their RMS
+        distance), ``spacing_px`` (median distance between neighbouring corners) and
+        ``ok`` (at least 3 pairs and half the smaller set paired within a quarter of the
+        spacing); and ``to_pixel``, a callable for :func:`evaluate`.
+    """
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(image_xy, np.float64).reshape(-1, 2)
+    q = np.asarray(data_xy, np.float64).reshape(-1, 2)
+    if len(p) < 3 or len(q) < 3:
+        raise InputError(f"too few junctions to fit a mapping ({len(p)} corners in the "
+                         f"image, {len(q)} junction particles in the data)")
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    pr = np.sqrt(((p - pc) ** 2).sum(axis=1).mean())
+    qr = np.sqrt(((q - qc) ** 2).sum(axis=1).mean())
+    if pr == 0 or qr == 0:
+        raise InputError("the junctions are all at one point: no mapping can be fitted")
+    pn = (p - pc) / pr
+    qn = (q - qc) / qr
+    tree_p = cKDTree(pn)
+    best = None
+    for reflect in (False, True):
+        f = np.array([1.0, -1.0 if reflect else 1.0])
+        for th in np.linspace(0.0, 2 * np.pi, steps, endpoint=False):
+            c, s = np.cos(th), np.sin(th)
+            rot = np.array([[c, -s], [s, c]]) @ np.diag(f)
+            d, _ = tree_p.query(qn @ rot.T)
+            cost = float(np.median(d))
+            if best is None or cost < best[0]:
+                best = (cost, reflect, rot)
+    _, reflect, rot = best
+    s = pr / qr
+    t = pc - s * rot @ qc
+    tree = cKDTree(p)
+    spacing = float(np.median(cKDTree(p).query(p, k=2)[0][:, 1]))
+    pairs = np.zeros((0, 2), np.int64)
+    for _ in range(iterations):
+        m = q @ (s * rot).T + t
+        d, j = tree.query(m)
+        back = cKDTree(m).query(p)[1]
+        mutual = back[j] == np.arange(len(q))
+        keep = mutual & (d < 0.5 * spacing)
+        if keep.sum() < 3:
+            break
+        new = np.column_stack([np.flatnonzero(keep), j[keep]])
+        s, rot, t = _umeyama(q[new[:, 0]], p[new[:, 1]], reflect)
+        if len(new) == len(pairs) and np.array_equal(new, pairs):
+            break
+        pairs = new
+    m = q @ (s * rot).T + t
+    d = np.hypot(*(m[pairs[:, 0]] - p[pairs[:, 1]]).T) if len(pairs) else np.zeros(0)
+    rms = float(np.sqrt((d ** 2).mean())) if len(d) else float("inf")
+    ok = bool(len(pairs) >= 3 and len(pairs) >= 0.5 * min(len(p), len(q))
+              and rms <= 0.25 * spacing)
+    mat = s * rot
+    shift = t.copy()
+
+    def to_pixel(xy):
+        return np.asarray(xy, np.float64) @ mat.T + shift
+
+    return {"scale": float(s), "rotation": rot.tolist(), "shift": shift.tolist(),
+            "reflected": bool(reflect), "pairs": int(len(pairs)), "rms_px": rms,
+            "spacing_px": spacing, "ok": ok, "to_pixel": to_pixel}
+
+
+def _type_counts(sides):
+    from ..indexes import loop_types
+
+    types = loop_types(np.asarray(sides, np.int64))
+    counts = {k: int((types == k).sum()) for k in ("L<3", "L3", "L4", "L5", "L6+")}
+    n = sum(counts[k] for k in ("L3", "L4", "L5", "L6+"))
+    frac = {k: (counts[k] / n if n else 0.0) for k in ("L3", "L4", "L5", "L6+")}
+    return {"n": int(len(types)), "n_loops": n, "counts": counts, "number_fraction": frac}
+
+
+def compare_counts(result, loops, *, include_border=False):
+    """Loop counts of an image against the exact loops, with no mapping between them.
+
+    The image's domains (the outer region left out, and those cut by the border unless
+    ``include_border``) and the exact loops are counted by type of the same side count:
+    ``junction_sides`` (particles with 3 or more contacts: what a Q-Y corner is), or
+    ``sides`` in the bend-aware mode.
+
+    Returns
+    -------
+    dict
+        ``sides_definition``; ``image`` and ``exact``, each with ``n`` (all loops,
+        under 3 sides included), ``n_loops`` (3 or more sides), ``counts`` keyed ``L<3,
+        L3, L4, L5, L6+`` and ``number_fraction`` keyed ``L3 .. L6+``; ``equal`` (every
+        count equal).
+    """
+    t = result.columns
+    bends = bool(result.params.get("bends"))
+    use = np.ones(len(t["sides"]), bool) if include_border else ~t["border"]
+    img = _type_counts((t["sides"] if bends else t["junction_sides"])[use])
+    exact = _type_counts(loops.sides if bends else loops.junction_sides)
+    return {"sides_definition": "particles" if bends else "junction", "image": img,
+            "exact": exact, "equal": img["counts"] == exact["counts"]}
+
+
+def _pick_frame(fmt, truth, image_path, source):
+    """The frame of registry-format contact data that goes with an image: the only one,
+    or the one whose step is the last number in the image's name."""
+    import re
+    from pathlib import Path
+
+    from ..network.formats import list_frames, read_frame
+
+    inputs = [truth] if isinstance(truth, (str, Path)) else list(truth)
+    frames = list_frames(fmt, inputs)
+    if len(frames) == 1:
+        return read_frame(fmt, inputs)
+    digits = re.findall(r"\d+", Path(image_path).stem)
+    want = int(digits[-1]) if digits else None
+    hits = [f for f in frames if f.step == want]
+    if len(hits) != 1:
+        raise InputError(f"the contact data {source} hold {len(frames)} frames; none "
+                         f"{'or several ' if hits else ''}has the step {want} that ends "
+                         "the image's name", image_path)
+    return read_frame(fmt, inputs, frame=hits[0].index)
+
+
+def truth_from_registry(truth, image_path, result, *, fmt, px_per_m=None,
+                        px_per_diameter=None, margin_px=10):
+    """Truth for one image from contact data of any format of the registry.
+
+    The frame is the only one of ``truth``, or the one whose step is the last number in
+    the image's name (``Contacts_Step09-0003.jpg`` -> step 3). Loop counts are always
+    compared (:func:`compare_counts`). Per loop: with ``px_per_m`` or
+    ``px_per_diameter`` the image is taken as a mesoloop rendering of those options;
+    otherwise the mapping is fitted (:func:`fit_similarity`: the junction particles'
+    centres onto the image's corners), and when the fit is poor no per-loop scores are
+    given.
+
+    Returns
+    -------
+    dict
+        For :func:`mesoloop.image.output.write_results`: ``loops``, ``mapping`` (how the
+        coordinates were mapped, the fit's numbers), and ``world_to_pixel``, ``px_per_m``,
+        ``corners`` (None when there is no mapping).
+    """
+    from ..network import find_loops, render_network
+
+    net = _pick_frame(fmt, truth, image_path, truth)
+    loops = find_loops(net)
+    out = {"loops": loops, "world_to_pixel": None, "px_per_m": None, "corners": None}
+    if px_per_m is not None or px_per_diameter is not None:
+        rend = render_network(net, px_per_m=px_per_m, px_per_diameter=px_per_diameter,
+                              margin_px=margin_px)
+        out.update(world_to_pixel=rend.world_to_pixel, px_per_m=rend.px_per_m,
+                   corners=rend.world_to_pixel(true_corners(net)),
+                   mapping={"method": "rendering", "px_per_m": rend.px_per_m})
+        return out
+    junctions = true_corners(net)
+    try:
+        fit = fit_similarity(result.corners, junctions)
+    except InputError as exc:
+        out["mapping"] = {"method": "none", "reason": str(exc)}
+        return out
+    to_pixel = fit.pop("to_pixel")
+    fit = {"method": "fitted similarity", **fit}
+    out["mapping"] = fit
+    if fit["ok"]:
+        out.update(world_to_pixel=to_pixel, px_per_m=fit["scale"],
+                   corners=to_pixel(junctions))
+    return out

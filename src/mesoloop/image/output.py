@@ -69,7 +69,31 @@ def summarize(result, *, include_border=False):
         "threshold": result.threshold,
         "inverted": bool(result.inverted),
         "line_width_px": result.params.get("line_width_px"),
+        **_lines_entry(result),
     }
+
+
+def _lines_entry(result):
+    # only where the lines were not taken by darkness as before: the summaries of
+    # mesoloop's own renders and of plain figures keep their keys
+    p = result.params
+    if "colour" not in p:
+        return {}
+    out = {"lines": result.lines_used, "colour_lines": p.get("colour_lines")}
+    if "lines_fallback" in p:
+        out["lines_fallback"] = p["lines_fallback"]
+    return out
+
+
+def _with_mask(index, palette, line):
+    """The line mask (black on white) to the left of an indexed overlay, 8 px apart."""
+    h, w = index.shape
+    black = int(np.flatnonzero((palette == 0).all(axis=1))[0])
+    white = int(np.flatnonzero((palette == 255).all(axis=1))[0])
+    out = np.full((h, 2 * w + 8), white, np.uint8)
+    out[:, :w] = np.where(line, black, white)
+    out[:, w + 8:] = index
+    return out
 
 
 def _colour_table(result):
@@ -314,16 +338,28 @@ def write_results(result, outdir, *, steps=False, compare=False, truth=None,
     summary = summarize(result, include_border=include_border)
     files = {}
     table = [(name, col) for name, col in result.columns.items() if name != "label"]
-    files["overlay.png"] = _png_bytes(*overlay_image(result, indexed=True))
+    index, palette = overlay_image(result, indexed=True)
+    if "colour" in result.params or summary["n_loops"] == 0:
+        # which lines were used is not obvious here: show them beside the loops
+        index = _with_mask(index, palette, result.line)
+    files["overlay.png"] = _png_bytes(index, palette)
     if steps:
         for k, img in step_images(result).items():
             files[f"step_{k}.png"] = _png_bytes(img)
     evaluation = per_loop = None
     if truth is not None:
-        from .evaluate import evaluate
+        from .evaluate import compare_counts, evaluate
 
-        evaluation, per_loop = evaluate(result, truth["loops"], truth["world_to_pixel"],
-                                        truth["px_per_m"], include_border=include_border)
+        if truth.get("world_to_pixel") is not None:
+            evaluation, per_loop = evaluate(result, truth["loops"], truth["world_to_pixel"],
+                                            truth["px_per_m"],
+                                            include_border=include_border)
+        else:
+            evaluation = {}
+        if "mapping" in truth:
+            evaluation["mapping"] = truth["mapping"]
+            evaluation["counts"] = compare_counts(result, truth["loops"],
+                                                  include_border=include_border)
         summary["evaluation"] = evaluation
     if compare:
         methods, scores = compare_corners(result, None if truth is None else
@@ -422,8 +458,15 @@ def _image_task(path, stem, out, truth, steps, compare, include_border, options)
     row.update(index_columns(s))
     if "evaluation" in s:
         ev = s["evaluation"]
-        row["junction_accuracy"] = ev["junction_accuracy"]
-        row["sides_accuracy"] = ev["sides_accuracy"]
+        if "junction_accuracy" in ev:
+            row["junction_accuracy"] = ev["junction_accuracy"]
+            row["sides_accuracy"] = ev["sides_accuracy"]
+        if "counts" in ev:
+            row["n_true_loops"] = ev["counts"]["exact"]["n"]
+            row["counts_equal"] = ev["counts"]["equal"]
+    # for the command line's summary line, not for indexes.csv
+    row["_lines"] = result.lines_used
+    row["_fallback"] = "lines_fallback" in result.params
     return row, None
 
 
@@ -479,7 +522,9 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
     Returns
     -------
     rows : pandas.DataFrame or list of dict
-        The indexes table (one row per image processed, in the order of the inputs).
+        The indexes table (one row per image processed, in the order of the inputs); the
+        dicts also hold ``_lines`` (what the lines were taken as) and ``_fallback``
+        (whether ``"auto"`` colour selection replaced the default).
     failures : list of str
         One line per failed input.
     """
@@ -516,8 +561,9 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
         bar.close()
         # also on an interruption: the table of the images done so far
         rows = [done[k] for k in sorted(done)]
-        if rows:
-            write_columns(out / INDEXES, _row_columns(rows), durable=True)
+        table = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
+        if table:
+            write_columns(out / INDEXES, _row_columns(table), durable=True)
             write_json(out / INDEXES_META, {"images": len(rows), "failed": failures,
                                               "complete": len(rows) + len(failures)
                                               == len(paths) + len(missing),
@@ -525,7 +571,7 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
     if as_frame:
         import pandas as pd
 
-        return pd.DataFrame(rows), failures
+        return pd.DataFrame(table), failures
     return rows, failures
 
 

@@ -48,6 +48,10 @@ class ContactImage:
         The pixel mapping stored in the file by :meth:`mesoloop.network.Rendering.save`
         (``px_per_m``, ``origin`` (x, y) of pixel ``(margin, margin)``, ``margin_px``), or
         None for any other image.
+    colour : str or None
+        The line colour the grey was selected by (:mod:`mesoloop.image.colour`: a colour
+        name or ``#rrggbb``, ``"colormap"``, with ``" (auto)"`` when ``"auto"`` chose it),
+        or None when the lines were taken by their darkness (or lightness).
     """
 
     grey: np.ndarray
@@ -55,6 +59,14 @@ class ContactImage:
     inverted: bool
     source: str = "<array>"
     rendering: dict | None = None
+    colour: str | None = None
+
+    @property
+    def lines_used(self):
+        """What the lines were taken as, in words (for the summary)."""
+        if self.colour is not None:
+            return self.colour
+        return "light on dark" if self.inverted else "dark on light"
 
     @property
     def shape(self):
@@ -110,24 +122,57 @@ def _otsu_split(values, maxval):
     return otsu_threshold(values, nbins=maxval + 1)
 
 
-def detect_polarity(luma, maxval, *, min_area=8, crop=1024):
+def polarity_samples(luma, target=1024 * 1024):
+    """Two reductions of ``luma`` covering the whole image, of at most ``target`` pixels.
+
+    The image is cut into blocks of ``k`` x ``k`` pixels, ``k`` the smallest that leaves at
+    most ``target`` blocks, and each block is reduced to its smallest and to its largest
+    value: in the block minima a dark line of any width stays connected (at least one
+    block wide), in the block maxima a light one does, and the loops between lines more
+    than a few blocks apart stay open. An image of at most ``target`` pixels is returned
+    whole, twice.
+
+    Returns
+    -------
+    low, high : ndarray, shape (ceil(H / k), ceil(W / k))
+        Block minima and maxima.
+    """
+    from . import _kernels
+
+    h, w = luma.shape
+    if h * w <= target:
+        return luma, luma
+    k = int(np.ceil(np.sqrt(h * w / target)))
+    while -(-h // k) * -(-w // k) > target:
+        k += 1
+    shape = (-(-h // k), -(-w // k))
+    low = np.empty(shape, luma.dtype)
+    high = np.empty(shape, luma.dtype)
+    _kernels.block_minmax(luma, k, low, high)
+    return low, high
+
+
+def detect_polarity(luma, maxval, *, min_area=8, target=1024 * 1024):
     """Whether the contact lines are the dark class of ``luma``.
 
-    The two Otsu classes are told apart by topology, not by their size: the lines form one
-    connected network (few 8-connected components of at least ``min_area`` pixels), the
-    loop interiors are many separate blobs (4-connected components of the class eroded by
-    the 4-neighbourhood, at least ``min_area`` pixels, so that the pieces of a thin line do
-    not count). Each hypothesis ("the dark class is the lines", "the light class is the
-    lines") is scored by (loop blobs) / (line components); the higher score wins and a tie
-    means dark lines. Only a central crop of at most ``crop`` x ``crop`` pixels is
-    examined, which holds many loops in any real image.
+    The two Otsu classes (the threshold of the whole image) are told apart by topology,
+    not by their size: the lines form one connected network (few 8-connected components
+    of at least ``min_area`` pixels), the loop interiors are many separate blobs
+    (4-connected components of the class eroded by the 4-neighbourhood, at least
+    ``min_area`` pixels, so that the pieces of a thin line do not count). Each hypothesis
+    ("the dark class is the lines", "the light class is the lines") is scored by (loop
+    blobs) / (line components); the higher score wins and a tie means dark lines. The
+    whole image is judged: an image of more than ``target`` pixels through its block
+    minima (for the dark-lines hypothesis) and maxima (light lines), see
+    :func:`polarity_samples`, so that a network anywhere in a large image is seen.
 
     Parameters
     ----------
     luma : ndarray of uint8 or uint16, shape (H, W)
     maxval : int
     min_area : int
-    crop : int
+    target : int
+        Pixels (blocks) examined at most per hypothesis.
 
     Returns
     -------
@@ -137,33 +182,30 @@ def detect_polarity(luma, maxval, *, min_area=8, crop=1024):
     from . import _kernels
     from .segment import components
 
-    h, w = luma.shape
-    r0 = max(0, (h - crop) // 2)
-    c0 = max(0, (w - crop) // 2)
-    sub = luma[r0:r0 + crop, c0:c0 + crop]
-    t = _otsu_split(sub, maxval)
-    high = sub > t
-    core = np.empty_like(high)
+    t = _otsu_split(luma, maxval)
+    low, high_img = polarity_samples(luma, target)
 
-    def lines(value):
-        # 8-connected components of the class, by our own kernel (scipy.ndimage.label with
-        # a 3 x 3 structure gives the same): importing scipy cost more than this whole test
-        _, n, sizes = components(high, value, conn8=True)
-        return int((sizes[1:n + 1] >= min_area).sum())
-
-    def loops(value):
+    def score(img, lines_value):
+        high = img > t
+        core = np.empty_like(high)
+        # 8-connected line components, by our own kernel (scipy.ndimage.label with a
+        # 3 x 3 structure gives the same): importing scipy cost more than this whole test
+        _, n, sizes = components(high, lines_value, conn8=True)
+        n_lines = int((sizes[1:n + 1] >= min_area).sum())
         # a loop interior has pixels whose 4 neighbours are all inside it; the pieces of a
         # one-pixel line (what the other hypothesis would call loops) have none
-        _kernels.erode4(high, value, core)
+        _kernels.erode4(high, not lines_value, core)
         _, n, sizes = components(core)
-        return int((sizes[1:n + 1] >= min_area).sum())
+        n_loops = int((sizes[1:n + 1] >= min_area).sum())
+        return n_loops / max(n_lines, 1)
 
-    score_dark = loops(True) / max(lines(False), 1)
-    score_light = loops(False) / max(lines(True), 1)
+    score_dark = score(low, False)
+    score_light = score(high_img, True)
     return not (score_light > score_dark)
 
 
-def as_contact_image(array, *, lines="auto", source="<array>", maxval=None, min_area=8):
+def as_contact_image(array, *, lines="auto", source="<array>", maxval=None, min_area=8,
+                     colour=None, tolerance=None):
     """Build a :class:`ContactImage` from an array.
 
     Parameters
@@ -179,6 +221,14 @@ def as_contact_image(array, *, lines="auto", source="<array>", maxval=None, min_
         Full-scale value; by default 255 for uint8/bool/float and 65535 for uint16.
     min_area : int
         Component size used by the polarity detection.
+    colour : str, optional
+        Select the lines by their colour instead of their darkness: a colour name or
+        ``#rrggbb``, ``"colormap"`` (any saturated colour) or ``"auto"`` (see
+        :func:`mesoloop.image.colour.choose_colour`); black and white mean dark and light
+        lines. ``lines`` is then ignored.
+    tolerance : float, optional
+        Hue tolerance of ``colour``, degrees (default
+        :data:`mesoloop.image.colour.DEFAULT_TOLERANCE`).
 
     Returns
     -------
@@ -206,14 +256,22 @@ def as_contact_image(array, *, lines="auto", source="<array>", maxval=None, min_
         a = a[..., None]
     if a.shape[2] == 4:
         a = _flatten_alpha(a[..., :3], a[..., 3], maxval)
-    return _from_channels(a, maxval, lines, source, min_area)
+    return _from_channels(a, maxval, lines, source, min_area, colour, tolerance)
 
 
-def _from_channels(a, maxval, lines, source, min_area):
+def _from_channels(a, maxval, lines, source, min_area, colour=None, tolerance=None):
     h, w = a.shape[:2]
     if h < _MIN_SIDE or w < _MIN_SIDE:
         raise InputError(f"image is {w}x{h} pixels; at least {_MIN_SIDE}x{_MIN_SIDE} "
                          "is needed to hold a contact loop", source)
+    if colour is not None:
+        from .colour import parse_lines
+
+        spec = parse_lines(colour)
+        if spec[0] in ("dark", "light"):
+            lines = spec[0]
+        else:
+            return _colour_image(a, maxval, spec, tolerance, source)
     dtype = a.dtype
     if a.shape[2] == 1:
         luma = a[..., 0]
@@ -245,7 +303,32 @@ def _from_channels(a, maxval, lines, source, min_area):
     return ContactImage(grey=grey, maxval=int(maxval), inverted=not dark, source=str(source))
 
 
-def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS, min_area=8):
+def _colour_image(a, maxval, spec, tolerance, source):
+    """The lines of one colour (``spec`` from :func:`~mesoloop.image.colour.parse_lines`)
+    as a lines-bright grey."""
+    from . import colour as col
+
+    if a.shape[2] == 1:
+        raise InputError("is a grey image: it has no line colour to select (leave out "
+                         "--lines, or use --invert)", source)
+    rgb = a if maxval == 255 else (a.astype(np.uint32) * 255 // maxval).astype(np.uint8)
+    tol = col.DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
+    if spec[0] == "auto":
+        name, grey = col.choose_colour(rgb, tolerance=tol, source=source)
+        label = f"{name} (auto)"
+    elif spec[0] == "colormap":
+        grey, label = col.colour_strength(rgb, None), "colormap"
+    else:
+        grey, label = col.colour_strength(rgb, spec[1], tol), spec[2]
+    if int(grey.max()) == int(grey.min()):
+        raise InputError(f"no pixel has the line colour {label} (hue within {tol:g} "
+                         "degrees); try --lines auto or another colour", source)
+    return ContactImage(grey=grey, maxval=255, inverted=False, source=str(source),
+                        colour=label)
+
+
+def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS, min_area=8,
+               colour=None, tolerance=None):
     """Read a contact-network image file.
 
     Parameters
@@ -259,6 +342,8 @@ def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS, min_area=8)
         against decompression bombs).
     min_area : int
         Component size used by the polarity detection.
+    colour, tolerance
+        Select the lines by their colour (see :func:`as_contact_image`).
 
     Returns
     -------
@@ -305,7 +390,7 @@ def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS, min_area=8)
         raise InputError(f"refused as a decompression bomb ({exc})", path) from None
     except (OSError, SyntaxError, ValueError) as exc:
         raise InputError(f"cannot decode the image ({exc})", path) from None
-    ci = _from_channels(channels, maxval, lines, path, min_area)
+    ci = _from_channels(channels, maxval, lines, path, min_area, colour, tolerance)
     return replace(ci, rendering=rendering) if rendering is not None else ci
 
 

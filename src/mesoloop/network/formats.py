@@ -20,7 +20,8 @@ format                  inputs                                     frames
                         ``compute pair/gran/local``
 ``mercurydpm``          ``.data``, ``.fstat``                      every ``.fstat`` frame
 ``pegs``                ``particle_positions.txt``,                every ``frame`` value
-                        ``Adjacency_list.txt`` (or their folder)
+                        ``Adjacency_list.txt`` (or their folder);
+                        or ``*_contacts.mat`` of ``contactDetect``  one per file
 ``yade``                ``yade_particles.csv``, ``yade_contacts.csv``  every ``iter`` value
                         (or their folder; docs/yade_export.py)
 ``rigidlibrary``        a RigidLibrary data folder                 one per folder
@@ -143,10 +144,16 @@ def _inputs(form, inputs):
         names = (("particle_positions.txt", "Adjacency_list.txt") if form.name == "pegs"
                  else ("yade_particles.csv", "yade_contacts.csv"))
         inputs = [str(Path(inputs[0]) / n) for n in names]
+    if form.name == "pegs" and len(inputs) == 1 and _is_mat(inputs[0]):
+        return inputs  # contactDetect's *_contacts.mat files: one frame per file
     if len(inputs) != len(form.inputs):
         raise InputError(f"format {form.name!r} takes {len(form.inputs)} input(s) "
                          f"({'; '.join(form.inputs)}), got {len(inputs)}", "INPUT")
     return inputs
+
+
+def _is_mat(pattern):
+    return str(pattern).lower().endswith(".mat")
 
 
 def _options(form, options):
@@ -821,6 +828,21 @@ def _indexed_read(fmt, fr, options):
     return _finish(net, n_wall, n_merged)
 
 
+def _pegs_frames(inputs, options):
+    if len(inputs) == 1 and _is_mat(inputs[0]):
+        files = _expand(inputs[0])
+        return [Frame(_name_step(f, k), None, k, ((f, 0),)) for k, f in enumerate(files)]
+    return _indexed_frames("pegs", inputs)
+
+
+def _pegs_read(fr, options):
+    if len(fr.files) == 1:
+        from .pegsmat import read_pegs_contacts
+
+        return read_pegs_contacts(fr.files[0][0], scale=options.get("scale", 1.0))
+    return _indexed_read("pegs", fr, options)
+
+
 # -- the registry ------------------------------------------------------------------------
 
 def _register(*formats):
@@ -845,9 +867,9 @@ FORMATS = _register(
            "MercuryDPM .data (positions) + .fstat (contacts), frames matched by time",
            _mercury_frames, _mercury_read),
     Format("pegs", ("PeGS2 particle_positions.txt", "PeGS2 Adjacency_list.txt"), ("scale",),
-           "PeGS2 / RigidLibrary step-indexed positions and adjacency lists",
-           lambda inputs, options: _indexed_frames("pegs", inputs),
-           lambda fr, options: _indexed_read("pegs", fr, options)),
+           "PeGS2 / RigidLibrary step-indexed positions and adjacency lists, or PeGS2 "
+           "contactDetect *_contacts.mat files (one input, one frame per file)",
+           _pegs_frames, _pegs_read),
     Format("yade", ("yade_particles.csv (iter,id,x,y,radius)",
                     "yade_contacts.csv (iter,id1,id2,fn,fs)"), (),
            "what docs/yade_export.py writes from a YADE simulation",
