@@ -187,13 +187,31 @@ def _ring_connected(bits):
     return len(group) == len(present)
 
 
+def _ring_codes(sk):
+    """The 8 neighbours of every pixel as a bit code (bit k: :data:`_RING` [k])."""
+    p = np.pad(sk, 1).astype(np.uint8)
+    h, w = sk.shape
+    code = np.zeros(sk.shape, np.uint8)
+    for k, (dr, dc) in enumerate(_RING):
+        code |= p[1 + dr:1 + dr + h, 1 + dc:1 + dc + w] << k
+    return code
+
+
+_CONNECTED = None
+
+
 def _thin(sk):
     """Remove the skeleton pixels whose neighbours stay connected without them (the
     corners of a staircase), so that every pixel with 3 or more neighbours is a branch
     point."""
+    global _CONNECTED
+    if _CONNECTED is None:
+        _CONNECTED = np.array([_ring_connected([(c >> k) & 1 for k in range(8)])
+                               for c in range(256)])
     h, w = sk.shape
-    count = _neighbours(sk)
-    for k in np.flatnonzero(sk & (count >= 2)):
+    # candidates by a lookup of the neighbour code, each checked again in turn as its
+    # neighbours go
+    for k in np.flatnonzero(sk & _CONNECTED[_ring_codes(sk)]):
         r, c = divmod(int(k), w)
         bits = [0 <= r + dr < h and 0 <= c + dc < w and sk[r + dr, c + dc]
                 for dr, dc in _RING]
@@ -257,6 +275,8 @@ def _branches(sk):
     inner = sk & ~node & ~end
     labels, n, _ = components(inner, True, conn8=True)
     h, w = sk.shape
+    near_end = (_ring_codes(end) > 0).ravel()
+    near_node = (_ring_codes(node) > 0).ravel()
     flat = labels.ravel()
     idx = np.flatnonzero(flat)
     order = np.argsort(flat[idx], kind="stable")
@@ -280,15 +300,10 @@ def _branches(sk):
 
         # a branch is a thin path, but a staircase has pixels with three neighbours:
         # take the shortest path from one end to the farthest pixel (breadth first)
-        start = None
-        for k in pix:
-            r, c = divmod(int(k), w)
-            if any(True for _ in around(r, c, lambda rr, cc: end[rr, cc] or node[rr, cc])):
-                start = (r, c)
-                if any(True for _ in around(r, c, lambda rr, cc: end[rr, cc])):
-                    break
-        if start is None:
-            start = divmod(int(pix[0]), w)
+        near = pix[near_end[pix]]
+        if not len(near):
+            near = pix[near_node[pix]]
+        start = divmod(int(near[0] if len(near) else pix[0]), w)
         parent = {start: None}
         frontier = [start]
         last = start
@@ -473,6 +488,13 @@ def close_small_gaps(line, width):
     return closed[r + 1:-(r + 1), r + 1:-(r + 1)] | line
 
 
+def _width(mask):
+    """Mean line width of a mask: its pixels per skeleton pixel."""
+    from skimage.morphology import skeletonize
+
+    return float(mask.sum()) / max(int(skeletonize(mask).sum()), 1)
+
+
 def _class_mask(grey):
     from .segment import otsu_threshold
 
@@ -510,8 +532,7 @@ def choose_colour(rgb, *, tolerance=DEFAULT_TOLERANCE, source=None):
         mask = _class_mask(grey)
         if mask is None:
             continue
-        _, branches, _, width = skeleton_branches(mask)
-        mask = close_small_gaps(mask, width)
+        mask = close_small_gaps(mask, _width(mask))
         _, branches, _, width = skeleton_branches(mask)
         score = network_score(branches, width)
         if score > 0 and (best is None or score > best[0]):
@@ -542,13 +563,13 @@ def clean_lines(line, *, max_gap=None, whole=False):
     -------
     line : ndarray of bool, shape (H, W)
     info : dict
-        ``width_px`` (the mean line width), ``max_gap_px``, ``bridges`` (how many were
-        drawn) and ``box`` (x0, y0, x1, y1 of the network's box, or None).
+        ``width_px`` (the mean line width), ``width_p90_px`` (the 90th percentile of the
+        local width along the lines, at least the mean), ``max_gap_px``, ``bridges`` (how
+        many were drawn) and ``box`` (x0, y0, x1, y1 of the network's box, or None).
     """
     from .segment import components
 
-    _, _, _, width = skeleton_branches(line)
-    line = close_small_gaps(line, width)
+    line = close_small_gaps(line, _width(line))
     sk = skeleton_branches(line)
     width = sk[3]
     gap = DEFAULT_GAP * width if max_gap is None else float(max_gap)
@@ -566,5 +587,12 @@ def clean_lines(line, *, max_gap=None, whole=False):
         inside[r0:r1, c0:c1] = True
         line &= inside
         box = [int(c0), int(r0), int(c1), int(r1)]
-    return line, {"width_px": float(width), "max_gap_px": float(gap),
-                  "bridges": len(bridges), "box": box}
+    # the local width along the skeleton (twice the distance to the background): lines
+    # of several widths (force chains) need the corner merge of their thick lines
+    from scipy import ndimage
+
+    sk_px = sk[0] & line
+    local = 2.0 * ndimage.distance_transform_edt(line)[sk_px] - 1.0
+    wide = float(np.percentile(local, 90)) if local.size else float(width)
+    return line, {"width_px": float(width), "width_p90_px": max(wide, float(width)),
+                  "max_gap_px": float(gap), "bridges": len(bridges), "box": box}

@@ -292,7 +292,10 @@ def _recognize(ci, *, lines, min_area, probe, grow, bends, bend_tolerance,
     # a line of length l gives on average 4/pi * l label changes between 4-neighbours
     line_width = n_line / max(m["changes"] / (4.0 / np.pi), 1.0)
     if merge is None:
-        merge = MERGE_FACTOR * line_width + 1.5 * probe
+        # lines selected by colour may be of several widths (force chains): their thick
+        # junctions set the merge distance
+        wide = line_width if clean is None else max(line_width, clean["width_p90_px"])
+        merge = MERGE_FACTOR * wide + 1.5 * probe
     if grow is None:
         grow = probe
     pix, ids, corners, pairs, junction = _junctions(labels, m.pop("mask"), n, float(merge),
