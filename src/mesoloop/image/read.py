@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import AnalysisConfig
 from ..errors import InputError
 
 __all__ = ["ContactImage", "read_image", "as_contact_image", "detect_polarity",
@@ -152,7 +153,7 @@ def polarity_samples(luma, target=1024 * 1024):
     return low, high
 
 
-def detect_polarity(luma, maxval, *, min_area=8, target=1024 * 1024):
+def detect_polarity(luma, maxval, *, min_area=AnalysisConfig.min_area, target=1024 * 1024):
     """Whether the contact lines are the dark class of ``luma``.
 
     The two Otsu classes (the threshold of the whole image) are told apart by topology,
@@ -204,8 +205,8 @@ def detect_polarity(luma, maxval, *, min_area=8, target=1024 * 1024):
     return not (score_light > score_dark)
 
 
-def as_contact_image(array, *, lines="auto", source="<array>", maxval=None, min_area=8,
-                     colour=None, tolerance=None):
+def as_contact_image(array, *, lines="auto", source="<array>", maxval=None,
+                     min_area=AnalysisConfig.min_area, colour=None, tolerance=None):
     """Build a :class:`ContactImage` from an array.
 
     Parameters
@@ -327,8 +328,8 @@ def _colour_image(a, maxval, spec, tolerance, source):
                         colour=label)
 
 
-def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS, min_area=8,
-               colour=None, tolerance=None):
+def read_image(path, *, lines="auto", max_pixels=DEFAULT_MAX_PIXELS,
+               min_area=AnalysisConfig.min_area, colour=None, tolerance=None):
     """Read a contact-network image file.
 
     Parameters
