@@ -311,63 +311,41 @@ def _particle_pass(disks, pairs, walls, prm):
     v(t + dt/2) dt, with the local damping F_d = -alpha |F| sign(v(t - dt/2)) on x, y and the
     rotation. The forces are gathered by :func:`_gather_block`. ``block_out[b]`` receives,
     for block b: the normal force each wall takes from the block's disks (cols 0-3), the sum
-    of their wall-contact stiffness (4-7), the largest squared displacement since ``ref_pos``
-    (8) and 1.0 if a disk has a non-finite position or its centre crossed a wall (9).
+    of their wall-contact stiffness (4-7) (:func:`_wall_contacts`), the largest squared
+    displacement since ``ref_pos`` (8) and 1.0 if a disk has a non-finite position or its
+    centre crossed a wall (9) (:func:`_check_block`).
     """
+    # taken here, outside the parallel loop, and handed to the helpers: written through
+    # disks.block_out inside them (and its shape read here), the threaded loop's writes
+    # were lost with numba 0.68 (the serial twin's were not)
     block_out = disks.block_out
     n = disks.pos.shape[0]
     nblocks = block_out.shape[0]
     for b in prange(nblocks):
         lo = b * BLOCK
         hi = min(n, lo + BLOCK)
-        wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3 = _gather_block(b, lo, hi, disks, pairs, walls,
-                                                               prm)
+        _gather_block(b, lo, hi, disks, pairs, walls, prm, block_out)
         # advancing and checking in two loops runs faster than in one
         _advance(lo, hi, disks.pos, disks.vel, disks.omega, disks.mass, disks.inv_mass,
                  disks.inv_inertia, disks.frc, prm.alpha, prm.gravity, prm.dt)
-        maxd2, bad = _check_block(lo, hi, disks, walls.coord)
-        block_out[b, 0] = wf0
-        block_out[b, 1] = wf1
-        block_out[b, 2] = wf2
-        block_out[b, 3] = wf3
-        block_out[b, 4] = wk0
-        block_out[b, 5] = wk1
-        block_out[b, 6] = wk2
-        block_out[b, 7] = wk3
-        block_out[b, 8] = maxd2
-        block_out[b, 9] = bad
+        _check_block(b, lo, hi, disks, walls.coord, block_out)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _gather_block(b, lo, hi, disks, pairs, walls, prm):
+def _gather_block(b, lo, hi, disks, pairs, walls, prm, block_out):
     """Force and torque on disks ``lo:hi`` (block b) into ``disks.frc``, walls included.
 
     Particle p gathers its own pairs ``force[:, start[p]:start[p + 1]]`` (the force on it,
     torque row 2), then the pairs where it is j, ``rv_k[rv_start[p]:rv_start[p + 1]]`` in
-    ascending k (minus the force, torque row 3): a fixed order. Only the disks listed in
-    ``walls.cand`` (those of block b at ``cand_start[b]:cand_start[b + 1]``) can touch a
-    wall before the next rebuild; their wall contacts update ``walls.shear``. Gravity is
-    not in ``frc``.
-
-    Returns
-    -------
-    wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3 : float
-        The normal force each wall takes from the block's disks (N) and the sum of their
-        wall-contact stiffnesses (N/m).
+    ascending k (minus the force, torque row 3): a fixed order. Then the wall contacts
+    (:func:`_wall_contacts`, which fills ``block_out[b, 0:8]``; ``block_out`` is
+    ``disks.block_out``). Gravity is not in ``frc``.
     """
-    pos = disks.pos
-    vel = disks.vel
-    omega = disks.omega
-    radius = disks.radius
     frc = disks.frc
     nb_start = pairs.start
     rv_start = pairs.rv_start
     rv_k = pairs.rv_k
     pf = pairs.force
-    coord = walls.coord
-    wshear = walls.shear
-    kn_wall = prm.kn_wall
-    mu_wall = prm.mu_wall
     for i in range(lo, hi):
         fx = 0.0
         fy = 0.0
@@ -384,6 +362,28 @@ def _gather_block(b, lo, hi, disks, pairs, walls, prm):
         frc[0, i] = fx
         frc[1, i] = fy
         frc[2, i] = tq
+    _wall_contacts(b, disks, walls, prm, block_out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _wall_contacts(b, disks, walls, prm, block_out):
+    """The wall contacts of block b's disks: forces and torques added to ``disks.frc``.
+
+    Only the disks listed in ``walls.cand`` (those of block b at ``cand_start[b]:
+    cand_start[b + 1]``) can touch a wall before the next rebuild; their wall contacts
+    update ``walls.shear``. ``block_out[b, 0:4]`` (``disks.block_out``) receives the normal
+    force each wall takes from them (N), ``[b, 4:8]`` the sum of their wall-contact
+    stiffnesses (N/m).
+    """
+    pos = disks.pos
+    vel = disks.vel
+    omega = disks.omega
+    radius = disks.radius
+    frc = disks.frc
+    coord = walls.coord
+    wshear = walls.shear
+    kn_wall = prm.kn_wall
+    mu_wall = prm.mu_wall
     wf0 = 0.0
     wf1 = 0.0
     wf2 = 0.0
@@ -429,14 +429,21 @@ def _gather_block(b, lo, hi, disks, pairs, walls, prm):
             else:
                 wf3 += fn
                 wk3 += kn_wall
-    return wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3
+    block_out[b, 0] = wf0
+    block_out[b, 1] = wf1
+    block_out[b, 2] = wf2
+    block_out[b, 3] = wf3
+    block_out[b, 4] = wk0
+    block_out[b, 5] = wk1
+    block_out[b, 6] = wk2
+    block_out[b, 7] = wk3
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _check_block(lo, hi, disks, coord):
-    """The largest squared displacement of disks ``lo:hi`` since ``disks.ref_pos`` (m^2),
-    and 1.0 if one of them has a non-finite state or its centre outside the walls ``coord``
-    (else 0.0)."""
+def _check_block(b, lo, hi, disks, coord, block_out):
+    """Into ``block_out[b, 8:10]`` (``disks.block_out``): the largest squared displacement
+    of disks ``lo:hi`` (block b) since ``disks.ref_pos`` (m^2), and 1.0 if one of them has
+    a non-finite state or its centre outside the walls ``coord`` (else 0.0)."""
     pos = disks.pos
     omega = disks.omega
     ref_pos = disks.ref_pos
@@ -457,7 +464,8 @@ def _check_block(lo, hi, disks, coord):
         # written so that a NaN fails the test too
         if not (xl <= x <= xr and yb <= y <= yt and abs(omega[i]) < 1e300):
             bad = 1.0
-    return maxd2, bad
+    block_out[b, 8] = maxd2
+    block_out[b, 9] = bad
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -698,8 +706,7 @@ def _fire_gather(disks, pairs, walls, prm, fire_out):
     for b in prange(nblocks):
         lo = b * BLOCK
         hi = min(n, lo + BLOCK)
-        wf0, wf1, wf2, wf3, wk0, wk1, wk2, wk3 = _gather_block(b, lo, hi, disks, pairs, walls,
-                                                               prm)
+        _gather_block(b, lo, hi, disks, pairs, walls, prm, block_out)
         power = 0.0
         f2 = 0.0
         v2 = 0.0
@@ -712,14 +719,6 @@ def _fire_gather(disks, pairs, walls, prm, fire_out):
             power += fx * vx + fy * vy
             f2 += fx * fx + fy * fy
             v2 += vx * vx + vy * vy
-        block_out[b, 0] = wf0
-        block_out[b, 1] = wf1
-        block_out[b, 2] = wf2
-        block_out[b, 3] = wf3
-        block_out[b, 4] = wk0
-        block_out[b, 5] = wk1
-        block_out[b, 6] = wk2
-        block_out[b, 7] = wk3
         fire_out[b, 0] = power
         fire_out[b, 1] = f2
         fire_out[b, 2] = v2
@@ -773,9 +772,7 @@ def _fire_advance(disks, coord, prm, reset, old_dt, alpha, mix):
             wz = omega[i]
             tq -= alpha_rot * abs(tq) * ((wz > 0.0) - (wz < 0.0))
             omega[i] = wz + tq * inv_inertia[i] * dt
-        maxd2, bad = _check_block(lo, hi, disks, coord)
-        block_out[b, 8] = maxd2
-        block_out[b, 9] = bad
+        _check_block(b, lo, hi, disks, coord, block_out)
 
 
 fire_gather = njit(parallel=True, cache=True, error_model="numpy")(_fire_gather)
@@ -789,6 +786,90 @@ def _with_dt(prm, dt):
     """``prm`` with the time step ``dt`` (FIRE's, which changes from step to step)."""
     return Params(prm.kn_wall, prm.inv_kappa, prm.mu, prm.mu_wall, prm.alpha, prm.gravity, dt,
                   prm.thickness, prm.gain, prm.vmax, prm.half_skin2, prm.wall_reach)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fire_power(fire_out, walls, thickness, fw):
+    """The power P = F.v over every degree of freedom and the squared norms FIRE mixes by.
+
+    The disks' sums come from the blocks of ``fire_out`` in order; each servo wall's
+    force (its target stress times its length and t, minus its contacts' normal force)
+    goes into ``fw`` (4,) (0 for a velocity wall).
+
+    Returns
+    -------
+    power : float
+        W, disks and servo walls.
+    f2, v2 : float
+        Sum |F|^2 and |v|^2 over the disks.
+    wf2, wv2 : float
+        The same over the servo walls.
+    """
+    coord = walls.coord
+    power = 0.0
+    f2 = 0.0
+    v2 = 0.0
+    for b in range(fire_out.shape[0]):
+        power += fire_out[b, 0]
+        f2 += fire_out[b, 1]
+        v2 += fire_out[b, 2]
+    height = coord[3] - coord[2]
+    width = coord[1] - coord[0]
+    wf2 = 0.0
+    wv2 = 0.0
+    for w in range(4):
+        fw[w] = 0.0
+        if walls.mode[w] == 1:
+            length = height if w < 2 else width
+            fw[w] = walls.target[w] * length * thickness - walls.force[w]
+            inward = -walls.vel[w] * (WALL_NX[w] + WALL_NY[w])
+            power += fw[w] * inward
+            wf2 += fw[w] * fw[w]
+            wv2 += inward * inward
+    return power, f2, v2, wf2, wv2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fire_rule(fire, power, old_dt):
+    """FIRE's rule on its state ``fire`` after a step of power ``power`` taken with
+    ``old_dt``: True (a reset: P <= 0, the step times ``FIRE_F_DEC``, alpha back to its
+    start) or False (after ``FIRE_N_MIN`` steps of P > 0 the step grows by ``FIRE_F_INC``
+    up to its largest and alpha shrinks by ``FIRE_F_ALPHA``)."""
+    reset = not power > 0.0
+    if reset:
+        fire[FIRE_NPOS] = 0.0
+        fire[FIRE_DT] = max(old_dt * FIRE_F_DEC, FIRE_DT_MIN * fire[FIRE_DT_MAX])
+        fire[FIRE_ALPHA] = FIRE_ALPHA_START
+    else:
+        fire[FIRE_NPOS] += 1.0
+        if fire[FIRE_NPOS] > FIRE_N_MIN:
+            fire[FIRE_DT] = min(old_dt * FIRE_F_INC, fire[FIRE_DT_MAX])
+            fire[FIRE_ALPHA] *= FIRE_F_ALPHA
+    return reset
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fire_move_walls(walls, fire, fw, reset, old_dt, alpha, mix_w, dt):
+    """One FIRE move of the walls: a velocity wall at its target; a servo wall, of mass
+    ``fire[FIRE_WALL_MASS + w]`` and force ``fw[w]``, as the disks (:func:`_fire_advance`)
+    with the walls' own mixing ``mix_w``."""
+    coord = walls.coord
+    wall_vel = walls.vel
+    for w in range(4):
+        if walls.mode[w] == 0:
+            wall_vel[w] = walls.target[w]
+            coord[w] += wall_vel[w] * dt
+            continue
+        sign = -(WALL_NX[w] + WALL_NY[w])  # +1 where inward is along the coordinate
+        inward = sign * wall_vel[w]
+        if reset:
+            coord[w] -= 0.5 * old_dt * wall_vel[w]
+            inward = 0.0
+        else:
+            inward = (1.0 - alpha) * inward + mix_w * fw[w]
+        inward += fw[w] / fire[FIRE_WALL_MASS + w] * dt
+        wall_vel[w] = sign * inward
+        coord[w] += wall_vel[w] * dt
 
 
 @njit(cache=True, error_model="numpy")
@@ -830,13 +911,8 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
     """
     block_out = disks.block_out
     coord = walls.coord
-    wall_vel = walls.vel
-    wall_mode = walls.mode
-    wall_target = walls.target
     wall_force = walls.force
     wall_stiff = walls.stiffness
-    thickness = prm.thickness
-    nblocks = block_out.shape[0]
     fw = np.zeros(4)
     for s in range(max_steps):
         old_dt = fire[FIRE_DT]
@@ -848,36 +924,8 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
             pair_forces_serial(disks, pairs, step_prm)
             fire_gather_serial(disks, pairs, walls, step_prm, fire_out)
         _wall_sums(block_out, wall_force, wall_stiff)
-        power = 0.0
-        f2 = 0.0
-        v2 = 0.0
-        for b in range(nblocks):
-            power += fire_out[b, 0]
-            f2 += fire_out[b, 1]
-            v2 += fire_out[b, 2]
-        height = coord[3] - coord[2]
-        width = coord[1] - coord[0]
-        wf2 = 0.0
-        wv2 = 0.0
-        for w in range(4):
-            fw[w] = 0.0
-            if wall_mode[w] == 1:
-                length = height if w < 2 else width
-                fw[w] = wall_target[w] * length * thickness - wall_force[w]
-                inward = -wall_vel[w] * (WALL_NX[w] + WALL_NY[w])
-                power += fw[w] * inward
-                wf2 += fw[w] * fw[w]
-                wv2 += inward * inward
-        reset = not power > 0.0
-        if reset:
-            fire[FIRE_NPOS] = 0.0
-            fire[FIRE_DT] = max(old_dt * FIRE_F_DEC, FIRE_DT_MIN * fire[FIRE_DT_MAX])
-            fire[FIRE_ALPHA] = FIRE_ALPHA_START
-        else:
-            fire[FIRE_NPOS] += 1.0
-            if fire[FIRE_NPOS] > FIRE_N_MIN:
-                fire[FIRE_DT] = min(old_dt * FIRE_F_INC, fire[FIRE_DT_MAX])
-                fire[FIRE_ALPHA] *= FIRE_F_ALPHA
+        power, f2, v2, wf2, wv2 = _fire_power(fire_out, walls, prm.thickness, fw)
+        reset = _fire_rule(fire, power, old_dt)
         alpha = fire[FIRE_ALPHA]
         dt = fire[FIRE_DT]
         mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
@@ -887,21 +935,7 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
             fire_advance(disks, coord, step_prm, reset, old_dt, alpha, mix)
         else:
             fire_advance_serial(disks, coord, step_prm, reset, old_dt, alpha, mix)
-        for w in range(4):
-            if wall_mode[w] == 0:
-                wall_vel[w] = wall_target[w]
-                coord[w] += wall_vel[w] * dt
-                continue
-            sign = -(WALL_NX[w] + WALL_NY[w])  # +1 where inward is along the coordinate
-            inward = sign * wall_vel[w]
-            if reset:
-                coord[w] -= 0.5 * old_dt * wall_vel[w]
-                inward = 0.0
-            else:
-                inward = (1.0 - alpha) * inward + mix_w * fw[w]
-            inward += fw[w] / fire[FIRE_WALL_MASS + w] * dt
-            wall_vel[w] = sign * inward
-            coord[w] += wall_vel[w] * dt
+        _fire_move_walls(walls, fire, fw, reset, old_dt, alpha, mix_w, dt)
         status = _step_status(block_out, coord, walls.ref, prm)
         if status != 0:
             return s + 1, status
@@ -1131,27 +1165,58 @@ def measure(disks, pairs, walls, prm):
     love : (2, 2)
         sum over contacts of l (x) f, l the branch (centre to centre, or centre to the wall)
         and f the force the particle exerts on its partner: divide by the area for stress.
-    sums : (6,)
+    sums : (4,)
         kinetic energy, elastic energy, sum |net force| over particles, sum |contact force|
-        over contacts, number of contacts (disk-disk and wall), total momentum is not here.
+        over contacts (disk-disk and wall).
+    """
+    n = disks.pos.shape[0]
+    net = np.zeros((n, 2))
+    love = np.zeros((2, 2))
+    pairs_out, fn_out, fs_out, elastic, sum_fc = _measure_pairs(disks, pairs, prm, net, love)
+    # the walls' terms go on the pairs' sums
+    wpairs, wfn, wfs, wall_force, elastic, sum_fc = _measure_walls(disks, walls, prm, net,
+                                                                   love, elastic, sum_fc)
+    kinetic, sum_net = _motion_sums(disks, net, prm.gravity)
+    sums = np.array([kinetic, elastic, sum_net, sum_fc])
+    return pairs_out, fn_out, fs_out, wpairs, wfn, wfs, wall_force, love, sums
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _contact_sums(lx, ly, fx, fy, fn, fs, ov, kn, inv_kappa, love, elastic, sum_fc):
+    """One contact's terms of :func:`measure`'s sums: l (x) f subtracted from ``love`` (the
+    branch ``(lx, ly)`` and ``(fx, fy)`` the force on the particle, so minus the force it
+    exerts), its spring energy added to ``elastic`` (J) and |contact force| to ``sum_fc``
+    (N); returns the two sums."""
+    love[0, 0] -= lx * fx
+    love[0, 1] -= lx * fy
+    love[1, 0] -= ly * fx
+    love[1, 1] -= ly * fy
+    elastic += 0.5 * kn * ov * ov
+    if fs != 0.0:
+        elastic += 0.5 * fs * fs / (kn * inv_kappa)
+    sum_fc += math.sqrt(fn * fn + fs * fs)
+    return elastic, sum_fc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _measure_pairs(disks, pairs, prm, net, love):
+    """The touching disk-disk pairs of :func:`measure`, their forces and sums.
+
+    Adds each pair's force to ``net`` (N, 2) and its l (x) f to ``love`` (2, 2).
+
+    Returns
+    -------
+    pairs : (M, 2) int64, fn, fs : (M,)
+    elastic, sum_fc : float
+        Their spring energy (J) and sum of |contact force| (N).
     """
     pos = disks.pos
-    vel = disks.vel
-    omega = disks.omega
-    radius = disks.radius
-    mass = disks.mass
-    inertia = disks.inertia
     nb_start = pairs.start
     nb_j = pairs.j
     static = pairs.static
     shear = pairs.shear
-    coord = walls.coord
-    wshear = walls.shear
-    kn_wall = prm.kn_wall
     inv_kappa = prm.inv_kappa
     mu = prm.mu
-    mu_wall = prm.mu_wall
-    gravity = prm.gravity
     n = pos.shape[0]
     m = nb_j.shape[0]
     flag = np.zeros(m, np.bool_)
@@ -1167,8 +1232,6 @@ def measure(disks, pairs, walls, prm):
     pairs_out = np.empty((count, 2), np.int64)
     fn_out = np.empty(count)
     fs_out = np.empty(count)
-    net = np.zeros((n, 2))
-    love = np.zeros((2, 2))
     elastic = 0.0
     sum_fc = 0.0
     c = 0
@@ -1190,19 +1253,37 @@ def measure(disks, pairs, walls, prm):
             net[j, 0] -= fxi
             net[j, 1] -= fyi
             # force of i on j is (-fxi, -fyi); branch from i to j is (dx, dy)
-            love[0, 0] -= dx * fxi
-            love[0, 1] -= dx * fyi
-            love[1, 0] -= dy * fxi
-            love[1, 1] -= dy * fyi
-            elastic += 0.5 * kn * ov * ov
-            if fs != 0.0:
-                elastic += 0.5 * fs * fs / (kn * inv_kappa)
-            sum_fc += math.sqrt(fn * fn + fs * fs)
+            elastic, sum_fc = _contact_sums(dx, dy, fxi, fyi, fn, fs, ov, kn, inv_kappa, love,
+                                            elastic, sum_fc)
             pairs_out[c, 0] = i
             pairs_out[c, 1] = j
             fn_out[c] = fn
             fs_out[c] = fs
             c += 1
+    return pairs_out, fn_out, fs_out, elastic, sum_fc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _measure_walls(disks, walls, prm, net, love, elastic, sum_fc):
+    """The disk-wall contacts of :func:`measure` (every disk against every wall).
+
+    Adds each contact's force to ``net`` and its l (x) f (l from the centre to the wall)
+    to ``love``, and its spring energy and |contact force| to ``elastic`` and ``sum_fc``.
+
+    Returns
+    -------
+    wpairs : (K, 2) int64, wfn, wfs : (K,)
+    wall_force : (4,)
+    elastic, sum_fc : float
+    """
+    pos = disks.pos
+    radius = disks.radius
+    coord = walls.coord
+    wshear = walls.shear
+    kn_wall = prm.kn_wall
+    inv_kappa = prm.inv_kappa
+    mu_wall = prm.mu_wall
+    n = pos.shape[0]
     wcount = 0
     for i in range(n):
         for w in range(4):
@@ -1227,31 +1308,33 @@ def measure(disks, pairs, walls, prm):
             fxi, fyi = pair_force(fn, fs, nwx, nwy)
             net[i, 0] += fxi
             net[i, 1] += fyi
-            lx = a * nwx
-            ly = a * nwy
-            love[0, 0] -= lx * fxi
-            love[0, 1] -= lx * fyi
-            love[1, 0] -= ly * fxi
-            love[1, 1] -= ly * fyi
-            elastic += 0.5 * kn_wall * ov * ov
-            if fs != 0.0:
-                elastic += 0.5 * fs * fs / (kn_wall * inv_kappa)
-            sum_fc += math.sqrt(fn * fn + fs * fs)
+            elastic, sum_fc = _contact_sums(a * nwx, a * nwy, fxi, fyi, fn, fs, ov, kn_wall,
+                                            inv_kappa, love, elastic, sum_fc)
             wall_force[w] += fn
             wpairs[c, 0] = i
             wpairs[c, 1] = w
             wfn[c] = fn
             wfs[c] = fs
             c += 1
+    return wpairs, wfn, wfs, wall_force, elastic, sum_fc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _motion_sums(disks, net, gravity):
+    """Kinetic energy (J, translation and rotation) and sum |net force| (N) over the disks,
+    gravity added to ``net``."""
+    vel = disks.vel
+    omega = disks.omega
+    mass = disks.mass
+    inertia = disks.inertia
     kinetic = 0.0
     sum_net = 0.0
-    for i in range(n):
+    for i in range(net.shape[0]):
         net[i, 1] -= mass[i] * gravity
         sum_net += math.sqrt(net[i, 0] ** 2 + net[i, 1] ** 2)
         kinetic += 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
         kinetic += 0.5 * inertia[i] * omega[i] ** 2
-    sums = np.array([kinetic, elastic, sum_net, sum_fc, float(count + wcount), 0.0])
-    return pairs_out, fn_out, fs_out, wpairs, wfn, wfs, wall_force, love, sums
+    return kinetic, sum_net
 
 
 @njit(cache=True, error_model="numpy")
