@@ -180,12 +180,19 @@ def make_engine(config, position, radius, walls, engine="builtin", **options):
                                   **options)
 
 
-def system_from_config(config, engine="builtin"):
+def system_from_config(config, engine="builtin", **options):
     """A fresh engine with the random sample of ``config`` (walls fixed).
 
     The placement is shrunk to ``protocol.growth_packing_fraction`` (positions and radii
     scaled alike, so nothing overlaps); the masses and the time step are those of the full
     radii.
+
+    Parameters
+    ----------
+    config : DEMConfig
+    engine : {"builtin", "lammps"}
+    **options
+        Passed on to the engine's class (as :func:`make_engine`).
 
     Returns
     -------
@@ -198,7 +205,7 @@ def system_from_config(config, engine="builtin"):
     pos, rad, walls = make_sample(s.n_particles, s.d_min, s.d_max, aspect_ratio=s.aspect_ratio,
                                   packing_fraction=s.initial_packing_fraction, seed=s.seed)
     scale = math.sqrt(s.initial_packing_fraction / config.protocol.growth_packing_fraction)
-    system = make_engine(config, pos * scale, rad, walls * scale, engine)
+    system = make_engine(config, pos * scale, rad, walls * scale, engine, **options)
     system.set_radius(rad * scale)
     return system, rad
 
@@ -513,42 +520,12 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
         if start_from is not None:
             raise InputError("a resumed run keeps its packing; start_from is for new runs",
                              "start_from")
-        if not (run_dir / rundir.CHECKPOINT).is_file():
-            raise InputError(f"no {rundir.CHECKPOINT} to resume from", run_dir)
-        with lock:
-            rundir.clean_parts(run_dir)
-            st, config = _read_checkpoint(run_dir, writes)
-            driver = _Driver(config, run_dir, engine, writes)
-            driver.restore(st)
-            if writes:
-                _io.write_csv(run_dir / rundir.HISTORY, driver.history_frame())
-            return _run(driver, config, max_steps, progress, t_start)
+        return _resume(run_dir, engine, writes, lock, max_steps, progress, t_start)
     if config is None:
         raise InputError("a configuration is needed for a new run", "config")
-    validate(config)
-    config = _resolve_relaxation(config, engine)
-    p = config.protocol
     # everything that may refuse the input comes before the first write
-    if start_from is not None:
-        pos, rad, walls = _read_packing(start_from)
-        if pos.shape[0] != config.sample.n_particles:
-            config = replace_values(config, {"sample": {"n_particles": int(pos.shape[0])}},
-                                    source=str(start_from))
-        driver = _Driver(config, run_dir, engine, writes)
-        driver.system = make_engine(config, pos, rad, walls, engine, **options)
-        driver.final_radius = rad.copy()
-        driver.scale = 1.0
-        driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
-    else:
-        driver = _Driver(config, run_dir, engine, writes)
-        driver.system, driver.final_radius = system_from_config(config, engine)
-        driver.scale = math.sqrt(config.sample.initial_packing_fraction
-                                 / p.growth_packing_fraction)
-        driver.grow()
-        if driver.scale == 1.0 or p.growth_steps == 0:
-            driver.scale = 1.0
-            driver.system.set_radius(driver.final_radius.copy())
-            driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
+    driver = _new_run(config, run_dir, engine, writes, start_from, options)
+    config = driver.config
     header = "mesoloop simulate: the full resolved parameters of this run"
     if start_from is not None:
         header += f"\nstarted from the packing of {Path(start_from).resolve()}"
@@ -562,6 +539,53 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
         if writes:
             save_config(config, run_dir / rundir.CONFIG, header=header)
         return _run(driver, config, max_steps, progress, t_start)
+
+
+def _resume(run_dir, engine, writes, lock, max_steps, progress, t_start):
+    """Carry on with the run of ``run_dir`` from its checkpoint (see :func:`run_biaxial`)."""
+    if not (run_dir / rundir.CHECKPOINT).is_file():
+        raise InputError(f"no {rundir.CHECKPOINT} to resume from", run_dir)
+    with lock:
+        rundir.clean_parts(run_dir)
+        st, config = _read_checkpoint(run_dir, writes)
+        driver = _Driver(config, run_dir, engine, writes)
+        driver.restore(st)
+        if writes:
+            _io.write_csv(run_dir / rundir.HISTORY, driver.history_frame())
+        return _run(driver, config, max_steps, progress, t_start)
+
+
+def _new_run(config, run_dir, engine, writes, start_from, options):
+    """The driver of a new run, its engine made and its walls set: on the random sample of
+    ``config`` (the radius growth first) or on the packing of ``start_from``.
+
+    ``driver.config`` is the configuration resolved: the isotropic relaxation stated, and
+    the number of disks of ``start_from``'s packing.
+    """
+    validate(config)
+    config = _resolve_relaxation(config, engine)
+    p = config.protocol
+    if start_from is not None:
+        pos, rad, walls = _read_packing(start_from)
+        if pos.shape[0] != config.sample.n_particles:
+            config = replace_values(config, {"sample": {"n_particles": int(pos.shape[0])}},
+                                    source=str(start_from))
+        driver = _Driver(config, run_dir, engine, writes)
+        driver.system = make_engine(config, pos, rad, walls, engine, **options)
+        driver.final_radius = rad.copy()
+        driver.scale = 1.0
+        driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
+        return driver
+    driver = _Driver(config, run_dir, engine, writes)
+    driver.system, driver.final_radius = system_from_config(config, engine, **options)
+    driver.scale = math.sqrt(config.sample.initial_packing_fraction
+                             / p.growth_packing_fraction)
+    driver.grow()
+    if driver.scale == 1.0 or p.growth_steps == 0:
+        driver.scale = 1.0
+        driver.system.set_radius(driver.final_radius.copy())
+        driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
+    return driver
 
 
 def _resolve_relaxation(config, engine):
