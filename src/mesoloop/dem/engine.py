@@ -211,7 +211,6 @@ class DEMSystem(Engine):
                          else np.array(velocity, dtype=np.float64, order="C").reshape(n, 2))
         self.omega = np.zeros(n) if omega is None else np.array(omega, dtype=np.float64).reshape(n)
         self.walls = wl
-        self.wall_velocity = np.zeros(4)
         self.thickness = prm.thickness
         self.mass = prm.density * math.pi * rad**2 * prm.thickness
         self.inertia = 0.5 * self.mass * rad**2
@@ -231,12 +230,7 @@ class DEMSystem(Engine):
         self.critical_dt = tc
         self.dt = dt
         self.skin = skin
-        self.wall_mode = np.zeros(4, np.int64)
-        self.wall_target = np.zeros(4)
-        self.wall_integral_steps = np.zeros(4)
-        self.wall_integral_velocity = np.zeros(4)
-        self.wall_force = np.zeros(4)
-        self.wall_stiffness = np.zeros(4)
+        self._init_walls()
         self.wall_shear = np.zeros((n, 4))
         if parallel is None:
             parallel = {"auto": n >= PARALLEL_MIN, "yes": True, "no": False}[prm.threads]

@@ -329,6 +329,16 @@ class Engine(abc.ABC):
         """Whether this process writes the run's files (False on all MPI ranks but 0)."""
         return True
 
+    def _init_walls(self):
+        """The walls' state an engine starts with: fixed (velocity 0), no servo, no force."""
+        self.wall_mode = np.zeros(4, np.int64)
+        self.wall_target = np.zeros(4)
+        self.wall_integral_steps = np.zeros(4)
+        self.wall_integral_velocity = np.zeros(4)
+        self.wall_velocity = np.zeros(4)
+        self.wall_force = np.zeros(4)
+        self.wall_stiffness = np.zeros(4)
+
     @property
     def time(self):
         """Simulated time, s (steps times dt)."""

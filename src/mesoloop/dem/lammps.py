@@ -306,13 +306,7 @@ thickness
         self.critical_dt = p["critical_dt"]
         self.step_count = 0
         self.mu = p["friction"]
-        self.wall_mode = np.zeros(4, np.int64)
-        self.wall_target = np.zeros(4)
-        self.wall_integral_steps = np.zeros(4)
-        self.wall_integral_velocity = np.zeros(4)
-        self.wall_velocity = np.zeros(4)
-        self.wall_force = np.zeros(4)
-        self.wall_stiffness = np.zeros(4)
+        self._init_walls()
         # wall w sits at wall_origin[w] + (wall_base[w] + wall_vdt[w] * step): the very
         # expression LAMMPS evaluates for its region, so both agree to the bit
         self.wall_base = np.zeros(4)
