@@ -33,8 +33,8 @@ ARGS = [*TINY, "--seeds", "2", "--sweep", "contact.friction=0.5,-1"]
 GOOD = ["contact.friction=0.5,seed=0", "contact.friction=0.5,seed=1"]
 BAD = ["contact.friction=-1,seed=0", "contact.friction=-1,seed=1"]
 #: Ensemble files that record wall times or the parallelism; every other file is compared.
-TIMED = {"ensemble.json", "report.html", ".mesoloop.lock"}
-MEMBER_TIMED = {"report.html", ".mesoloop.lock", "state.npz"}
+TIMED = {"ensemble.json", "report.html", ".mesoloop.lock", ".mesoloop.owner"}
+MEMBER_TIMED = {"report.html", ".mesoloop.lock", ".mesoloop.owner", "state.npz"}
 
 
 @pytest.fixture(scope="module")

@@ -835,6 +835,8 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
 @click.option("--member-reports/--no-member-reports", default=True, show_default=True,
               help="Each member writes its own report.html.")
 @click.option("--retry-failed", is_flag=True, help="Run the failed members again.")
+@click.option("--aggregate-only", is_flag=True,
+              help="Run no member: aggregate and report those finished so far.")
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=1, show_default=True,
               help="Members at a time, in processes, each on cores/N engine threads.")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
@@ -842,7 +844,7 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
                    "the folder must be shared with the workers.")
 @_progress_option
 def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, member_reports,
-                 retry_failed, jobs, dask_address, progress):
+                 retry_failed, aggregate_only, jobs, dask_address, progress):
     """Many studies: members = seeds x swept values, each a run directory
     (OUT/members/NAME/), then their bands, statistics, claims and OUT/report.html.
 
@@ -866,7 +868,8 @@ def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, mem
     else:
         spec = None  # carry on with the folder's own member set
     res = run_ensemble(out, spec, jobs=jobs, dask=dask_address, progress=progress,
-                       retry_failed=retry_failed, echo=click.echo)
+                       retry_failed=retry_failed, aggregate_only=aggregate_only,
+                       echo=click.echo)
     if res.interrupted:
         click.echo(f"interrupted; members checkpointed; carry on with the same command")
         sys.exit(130)

@@ -469,7 +469,7 @@ def _threads_for(jobs):
 
 
 def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
-                 retry_failed=False, echo=None):
+                 retry_failed=False, aggregate_only=False, echo=None):
     """Run every member of an ensemble to its report, then aggregate.
 
     Parameters
@@ -491,6 +491,9 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
         members' own bars are off.
     retry_failed : bool
         Run again the members recorded as failed (by default they stay failed).
+    aggregate_only : bool
+        Run no member: aggregate those finished so far (the others are ``pending`` in
+        ``ensemble.json`` and left out), e.g. while the rest still run elsewhere.
     echo : callable, optional
         Receives one line per member that ends.
 
@@ -528,7 +531,7 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
             if spec is None:
                 raise InputError(f"has no {ENSEMBLE_FILE}: not an ensemble", ens)
             others = sorted(p.name for p in ens.iterdir()
-                            if p.name not in (rundir.LOCK, MEMBERS_DIR))
+                            if p.name not in (rundir.LOCK, rundir.LOCK_OWNER, MEMBERS_DIR))
             if others:
                 raise InputError(f"is not empty ({', '.join(others[:3])}) and holds no "
                                  "ensemble; an ensemble needs a new or empty folder", ens)
@@ -587,6 +590,8 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
 
         tasks = [(str(ens), m.name, _dict(m.config), dataclasses.asdict(m.analysis),
                   spec.member_reports, threads, analysis_jobs) for m in todo]
+        if aggregate_only:
+            tasks = []
         try:
             map_tasks(_member_task, tasks, collect, jobs=jobs, dask=dask)
         finally:
