@@ -203,29 +203,90 @@ _FIELDS = {f.name: f for f in SNAPSHOT_FIELDS}
 
 
 def snapshot_name(index):
-    """File name of snapshot number ``index``: ``NNNNN.npz``."""
+    """File name of snapshot number ``index``: ``NNNNN.npz``.
+
+    Parameters
+    ----------
+    index : int
+        The snapshot's number (0 for the first), at least 0.
+
+    Returns
+    -------
+    str
+        Five digits, zero-padded, and ``.npz`` (``"00012.npz"``).
+    """
     return f"{int(index):05d}.npz"
 
 
 def snapshot_path(run_dir, index):
-    """``RUN/snapshots/NNNNN.npz``."""
+    """``RUN/snapshots/NNNNN.npz``.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    index : int
+        The snapshot's number (:func:`snapshot_name`).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return Path(run_dir) / SNAPSHOTS_DIR / snapshot_name(index)
 
 
 def image_path(run_dir, stem):
-    """``RUN/images/<stem>.png``: the rendered image of the snapshot ``<stem>.npz``."""
+    """``RUN/images/<stem>.png``: the rendered image of the snapshot ``<stem>.npz``.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    stem : str
+        The snapshot's file name without ``.npz`` (``"00012"``).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return Path(run_dir) / IMAGES_DIR / f"{stem}.png"
 
 
 def loops_path(run_dir, stem, source):
-    """``RUN/loops/<stem>_<source>.csv``: source ``GRAPH`` (exact loops) or ``IMAGE``."""
+    """``RUN/loops/<stem>_<source>.csv``: source ``GRAPH`` (exact loops) or ``IMAGE``.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    stem : str
+        The snapshot's file name without ``.npz``.
+    source : {"graph", "image"}
+        Where the loops come from (:data:`GRAPH`, :data:`IMAGE`).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     if source not in (GRAPH, IMAGE):
         raise ValueError(f"loop table source must be {GRAPH!r} or {IMAGE!r}, got {source!r}")
     return Path(run_dir) / LOOPS_DIR / f"{stem}_{source}.csv"
 
 
 def rows_path(run_dir, stem):
-    """``RUN/loops/<stem>_rows.json``: a snapshot's rows of ``indexes.csv``, written last."""
+    """``RUN/loops/<stem>_rows.json``: a snapshot's rows of ``indexes.csv``, written last.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    stem : str
+        The snapshot's file name without ``.npz``.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return Path(run_dir) / LOOPS_DIR / f"{stem}_rows.json"
 
 
@@ -474,6 +535,11 @@ def clean_parts(run_dir):
 
     Call it holding the :class:`RunLock`: then no other process is writing them.
 
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory; nothing happens when it does not exist.
+
     Returns
     -------
     int
@@ -494,6 +560,17 @@ def check_new_run(run_dir):
     """Refuse to start a run in a folder that holds a run or anybody's files.
 
     A new run needs a folder that does not exist or is empty (but for the lock file).
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The folder the run is to be written in.
+
+    Raises
+    ------
+    InputError
+        The path is a file, the folder holds a run (``config.toml`` or ``checkpoint/``),
+        or it holds other files (the first three named).
     """
     run = Path(run_dir)
     if not run.exists():
