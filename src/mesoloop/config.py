@@ -114,7 +114,13 @@ class Spec:
     stage: str = ""
 
     def bounds_text(self):
-        """The allowed range in words, e.g. ``"in (0, 0.8]"`` or ``"at least 10"``."""
+        """The allowed range in words, e.g. ``"in (0, 0.8]"`` or ``"at least 10"``.
+
+        Returns
+        -------
+        str
+            ``""`` when the parameter has no bounds.
+        """
         lo = self.ge if self.ge is not None else self.gt
         hi = self.le if self.le is not None else self.lt
         if lo is not None and hi is not None:
@@ -231,7 +237,7 @@ class ContactConfig:
 @_document
 @dataclass(frozen=True)
 class DampingConfig:
-    """PFC local non-viscous damping F_d = -alpha |F| sign(v) on every degree of freedom."""
+    """PFC local non-viscous damping F_d = -alpha ``|F|`` sign(v) on every degree of freedom."""
 
     alpha: float = param(0.7, "Damping coefficient (the paper's beta = 0.7).", ge=0, lt=1)
 
@@ -266,11 +272,11 @@ class ServoConfig:
     """PFC's servo law for the walls: v = G (sigma_measured - sigma_target).
 
     G = gain * A / (sum of the normal stiffness of the wall's contacts * dt), A the wall's
-    length times t, and |v| <= max_velocity. The proportional law leaves a standing stress
+    length times t, and ``|v| <= max_velocity``. The proportional law leaves a standing stress
     error proportional to the speed the wall must keep (v / G): at the paper's loading rate
     sigma3 stays 20-30 % above sigma0 on the 10,000-disk sample; the integral term removes
     it. Measured on that sample (biaxial stage, 200 records to 20 %, largest
-    |sigma3 / sigma0 - 1|): 1.2 % with 50 steps, 1.6 % with 100, 3.2 % with 300 (at 0.1 %:
+    ``|sigma3 / sigma0 - 1|``): 1.2 % with 50 steps, 1.6 % with 100, 3.2 % with 300 (at 0.1 %:
     the integral part, which starts from zero, is too slow for the start of loading). The
     isotropic stage uses the proportional law alone.
     """
@@ -361,7 +367,18 @@ class RecordsConfig:
 
 @dataclass(frozen=True)
 class DEMConfig:
-    """All the parameters of one DEM biaxial test (see the section classes)."""
+    """All the parameters of one DEM biaxial test (see the section classes).
+
+    Attributes
+    ----------
+    sample : SampleConfig
+    contact : ContactConfig
+    damping : DampingConfig
+    integration : IntegrationConfig
+    servo : ServoConfig
+    protocol : ProtocolConfig
+    records : RecordsConfig
+    """
 
     sample: SampleConfig = field(default_factory=SampleConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
@@ -442,7 +459,18 @@ MAX_RECORDS = 100_000
 
 
 def to_dict(config):
-    """The configuration as nested plain dicts ``{section: {key: value}}``."""
+    """The configuration as nested plain dicts ``{section: {key: value}}``.
+
+    Parameters
+    ----------
+    config : DEMConfig
+
+    Returns
+    -------
+    dict
+        One dict per section of :data:`SECTIONS`, in order, its values as the fields hold
+        them (SI units).
+    """
     return {name: dataclasses.asdict(getattr(config, name)) for name in SECTIONS}
 
 
@@ -515,9 +543,19 @@ def check_value(name, value, source="config"):
     The engines call it for the parameters they take, so that a value is judged by one
     rule wherever it enters.
 
+    Parameters
+    ----------
+    name : str
+        ``"section.key"`` (:func:`spec_of`).
+    value : object
+        The value to judge.
+    source : str, optional
+        Named in the error message (a file, an option, ``"config"``).
+
     Returns
     -------
-    The value, coerced to the parameter's type.
+    int, float, str, bool or tuple
+        The value, coerced to the parameter's type.
 
     Raises
     ------
@@ -604,7 +642,22 @@ def replace_values(config, values, source="config"):
 
 
 def preset(name):
-    """The named preset (``"paper"`` or ``"demo"``) as a validated :class:`DEMConfig`."""
+    """The named preset (``"paper"`` or ``"demo"``) as a validated :class:`DEMConfig`.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PRESETS`.
+
+    Returns
+    -------
+    DEMConfig
+
+    Raises
+    ------
+    InputError
+        An unknown name.
+    """
     if name not in PRESETS:
         raise InputError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})", "preset")
     return replace_values(DEMConfig(), PRESETS[name], source=f"preset {name}")
@@ -617,6 +670,17 @@ def validate(config, source="config"):
     choices); then the rules between fields, written out below: d_max >= d_min, the growth
     starts no looser than the placement, something loads the sample, and the records ask
     for at most :data:`MAX_RECORDS` rows and snapshots.
+
+    Parameters
+    ----------
+    config : DEMConfig
+    source : str, optional
+        Named in the error message (a file name or ``"config"``).
+
+    Returns
+    -------
+    DEMConfig
+        ``config`` itself, when every rule holds.
 
     Raises
     ------
@@ -656,6 +720,23 @@ def parse_set(items, source="--set"):
     Each value is read as a TOML value (``200``, ``0.5``, ``1e-3``, ``true``, ``"text"``),
     and as plain text when it is not one (``contact.stiffness_mode=constant``); the
     parameter's type then applies as for a TOML file.
+
+    Parameters
+    ----------
+    items : iterable of str
+        ``section.key=value`` items; the sections of :data:`SECTIONS` and ``analysis``.
+    source : str, optional
+        Named in the error message.
+
+    Returns
+    -------
+    dict
+        ``{section: {key: value}}``.
+
+    Raises
+    ------
+    InputError
+        An item without ``=`` or ``.``, or an unknown section or key.
     """
     out = {}
     for item in items:
@@ -813,7 +894,12 @@ def to_toml(config, header=None):
     ----------
     config : DEMConfig
     header : str, optional
-        Comment lines put at the top (each prefixed with ``# ``).
+        Comment lines put at the top (each prefixed with "# ").
+
+    Returns
+    -------
+    str
+        The file's text, one ``[section]`` per section of :data:`SECTIONS`.
     """
     lines = []
     if header:
@@ -827,7 +913,16 @@ def to_toml(config, header=None):
 
 
 def save_config(config, path, header=None):
-    """Write ``config`` to ``path`` as TOML, atomically; :func:`load_config` reads it back."""
+    """Write ``config`` to ``path`` as TOML, atomically; :func:`load_config` reads it back.
+
+    Parameters
+    ----------
+    config : DEMConfig
+    path : str or os.PathLike
+        The file to write (replaced if it exists).
+    header : str, optional
+        Comment lines put at the top (:func:`to_toml`).
+    """
     write_bytes(path, to_toml(config, header).encode("utf-8"))
 
 

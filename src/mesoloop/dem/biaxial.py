@@ -20,7 +20,7 @@ Stages
    fixed), the side walls servo at sigma0, until ``protocol.max_axial_strain``.
 
 Measures (the history columns, :data:`mesoloop.rundir.HISTORY_COLUMNS`)
-----------------------------------------------------------------------
+-----------------------------------------------------------------------
 With H0, W0 the box at the end of the isotropic stage and H, W the current box:
 axial strain (H0 - H)/H0 (compression positive); volumetric strain (W H - W0 H0)/(W0 H0)
 (dilation positive); sigma1 the top wall's stress, sigma1_bottom the bottom wall's,

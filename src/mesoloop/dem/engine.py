@@ -10,7 +10,7 @@ Physics
   contact point, kept as a scalar in the contact frame (so it turns with the frame), limited
   to ``mu * Fn`` (Coulomb). The contact point is at the middle of the overlap, so the lever
   arms are R - overlap/2 (disk-disk) and R - overlap (disk-wall).
-- Local non-viscous damping F_d = -alpha |F| sign(v) on x, y and the rotation.
+- Local non-viscous damping F_d = -alpha ``|F|`` sign(v) on x, y and the rotation.
 - Leapfrog (PFC's centred differences). The time step is
   ``dt = safety_factor * sqrt(m_min / k_max)``: m_min the lightest disk and k_max the
   largest normal stiffness any contact can have (2 E* t, a wall contact, in the

@@ -197,8 +197,8 @@ class Measurement:
     kinetic_energy, elastic_energy : float
         J (translation and rotation; normal and shear springs).
     unbalanced_ratio : float
-        Mean |net force| over the disks (contacts and gravity, no damping) over the mean
-        |contact force| over all contacts; ``inf`` with no contact.
+        Mean ``|net force|`` over the disks (contacts and gravity, no damping) over the mean
+        ``|contact force|`` over all contacts; ``inf`` with no contact.
     coordination_number : float
         2 M / N (disk-disk contacts only).
     n_rattlers : int
@@ -243,9 +243,9 @@ wall_shear_force, wall_force
         kinetic_energy, elastic_energy : float
             J.
         net_force_sum : float
-            N: sum over the disks of |net force| (contacts and gravity, no damping).
+            N: sum over the disks of ``|net force|`` (contacts and gravity, no damping).
         contact_force_sum : float
-            N: sum over all contacts, disk-disk and wall, of |contact force|.
+            N: sum over all contacts, disk-disk and wall, of ``|contact force|``.
         walls : (4,) float
             Wall coordinates, m (the box for the stresses).
         thickness : float

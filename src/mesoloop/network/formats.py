@@ -11,21 +11,21 @@ each may be a glob pattern (``*``, ``?``, ``[``), whose matches are taken in nat
 one input. Formats whose files hold many frames (LAMMPS and LIGGGHTS dumps, MercuryDPM,
 PeGS2 and YADE step-indexed tables) give one frame per frame of the files.
 
-======================  =========================================  =======================
-format                  inputs                                     frames
-======================  =========================================  =======================
-``csv``                 particles CSV, contacts CSV                one per file (pair)
-``lammps``              ``dump custom`` atoms, ``dump local`` pairs  every dump frame
-``liggghts``            atoms dump, ``dump local`` of              every dump frame
-                        ``compute pair/gran/local``
-``mercurydpm``          ``.data``, ``.fstat``                      every ``.fstat`` frame
-``pegs``                ``particle_positions.txt``,                every ``frame`` value
-                        ``Adjacency_list.txt`` (or their folder)
-``yade``                ``yade_particles.csv``, ``yade_contacts.csv``  every ``iter`` value
-                        (or their folder; docs/yade_export.py)
-``rigidlibrary``        a RigidLibrary data folder                 one per folder
-``snapshot``            a mesoloop snapshot ``.npz``               one per file
-======================  =========================================  =======================
+================  =============================================  ======================
+format            inputs                                         frames
+================  =============================================  ======================
+``csv``           particles CSV, contacts CSV                    one per file (pair)
+``lammps``        ``dump custom`` atoms, ``dump local`` pairs    every dump frame
+``liggghts``      atoms dump, ``dump local`` of                  every dump frame
+                  ``compute pair/gran/local``
+``mercurydpm``    ``.data``, ``.fstat``                          every ``.fstat`` frame
+``pegs``          ``particle_positions.txt``,                    every ``frame`` value
+                  ``Adjacency_list.txt`` (or their folder)
+``yade``          ``yade_particles.csv``, ``yade_contacts.csv``  every ``iter`` value
+                  (or their folder; docs/yade_export.py)
+``rigidlibrary``  a RigidLibrary data folder                     one per folder
+``snapshot``      a mesoloop snapshot ``.npz``                   one per file
+================  =============================================  ======================
 
 Every reader returns a validated :class:`~mesoloop.network.core.ContactNetwork` whose
 ``meta`` holds the frame's ``step`` (and ``time`` where the format has one), and raises

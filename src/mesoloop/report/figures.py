@@ -113,7 +113,7 @@ def index_curves(indexes, history, kind, method):
 
 
 def pearson_heatmap(pca):
-    """Figure 16: the Pearson matrix of the eight indexes, |R| > 0.7 outlined."""
+    """Figure 16: the Pearson matrix of the eight indexes, ``|R| > 0.7`` outlined."""
     r = np.asarray(pca["correlation"], dtype=float)
     names = pca["variables"]
     fig = Figure(figsize=(7, 6), layout="constrained")

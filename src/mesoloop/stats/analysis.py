@@ -158,7 +158,7 @@ def analyse_table(
     max_iter, tol : optional
         Varimax limits (SPSS's 25 sweeps and 1e-5).
     threshold : float, optional
-        |R| above which index pairs are flagged as multicollinear.
+        ``|R|`` above which index pairs are flagged as multicollinear.
 
     Returns
     -------

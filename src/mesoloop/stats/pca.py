@@ -38,7 +38,7 @@ __all__ = [
     "component_scores",
 ]
 
-#: |R| above this is flagged as multicollinear (the paper's threshold, its refs. 36-37).
+#: ``|R|`` above this is flagged as multicollinear (the paper's threshold, its refs. 36-37).
 MULTICOLLINEAR_R = 0.7
 
 
@@ -108,7 +108,7 @@ class PearsonResult:
     matrix : numpy.ndarray, shape (p, p)
         Pearson correlation coefficients; symmetric, unit diagonal.
     threshold : float
-        |R| above which a pair is flagged as multicollinear.
+        ``|R|`` above which a pair is flagged as multicollinear.
     flagged : list of tuple (str, str, float)
         Every pair ``(a, b, R)`` with ``a`` before ``b`` and ``|R| > threshold``.
     """
