@@ -44,8 +44,20 @@ def _loading(history):
 def macro_curves(history, indexes=None, method=None):
     """Figure 12: (a) loop number and deviatoric stress, (b) volumetric strain, vs axial strain.
 
-    ``history`` has ``axial_strain, volumetric_strain, q`` (SI, fractions); ``indexes``
-    (optional) has ``axial_strain, n_loops`` for one method.
+    Parameters
+    ----------
+    history : pandas.DataFrame
+        ``axial_strain, volumetric_strain, q`` (strains as fractions, q in Pa), e.g.
+        ``history.csv`` (its loading stage is drawn) or a run's rows of one method.
+    indexes : pandas.DataFrame, optional
+        ``axial_strain, n_loops`` of one method, drawn against the second axis.
+    method : str, optional
+        The method's name, for the axis label.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
     """
     fig = Figure(figsize=(10, 4), layout="constrained")
     ax, bx = fig.subplots(1, 2)
@@ -69,7 +81,21 @@ def macro_curves(history, indexes=None, method=None):
 
 def loops_and_z(indexes, method):
     """Figure 13a: loop number and coordination number vs axial strain, with Euler's
-    estimate ``N_l ~ N_p (Z/2 - 1)`` where the table has ``n_particles``."""
+    estimate ``N_l ~ N_p (Z/2 - 1)`` where the table has ``n_particles``.
+
+    Parameters
+    ----------
+    indexes : pandas.DataFrame
+        Rows of one method of ``indexes.csv``: ``axial_strain, n_loops`` and, where
+        present, ``coordination_number, n_particles``.
+    method : str
+        The method's name, for the axis label.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
+    """
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     ax.plot(_pct(indexes["axial_strain"]), indexes["n_loops"], "o-", ms=3, label="N_l")
@@ -90,7 +116,25 @@ def loops_and_z(indexes, method):
 
 def index_curves(indexes, history, kind, method):
     """Figures 14 (``kind="omega"``) and 15 (``kind="A"``): the four indexes vs axial
-    strain above q and the volumetric strain."""
+    strain above q and the volumetric strain.
+
+    Parameters
+    ----------
+    indexes : pandas.DataFrame
+        Rows of one method of ``indexes.csv`` (fractions; drawn in percent).
+    history : pandas.DataFrame or None
+        ``axial_strain, q, volumetric_strain`` for the top panel (SI, fractions); no top
+        curves without it.
+    kind : {"omega", "A"}
+        Number (``omega_3 .. omega_6+``) or area (``A_3 .. A_6+``) percentages.
+    method : str
+        The method's name, for the title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
+    """
     fig = Figure(figsize=(10, 7), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1, 1.4])
     h = _loading(history)
@@ -113,7 +157,19 @@ def index_curves(indexes, history, kind, method):
 
 
 def pearson_heatmap(pca):
-    """Figure 16: the Pearson matrix of the eight indexes, ``|R| > 0.7`` outlined."""
+    """Figure 16: the Pearson matrix of the eight indexes, ``|R| > 0.7`` outlined.
+
+    Parameters
+    ----------
+    pca : dict
+        ``stats/pca.json`` as read: ``correlation`` (8, 8), ``variables`` and optionally
+        ``multicollinear_threshold`` (default 0.7).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
+    """
     r = np.asarray(pca["correlation"], dtype=float)
     names = pca["variables"]
     fig = Figure(figsize=(7, 6), layout="constrained")
@@ -136,8 +192,19 @@ def pearson_heatmap(pca):
 def fit_plots(regression, units=None):
     """Figure 18: actual against fitted values of each regression, with the 1:1 line.
 
-    ``units`` maps a response to ``(factor, unit)``: the values are multiplied by the factor
-    (e.g. 1e-3 to draw a stress regressed in Pa in kPa) and the unit goes on the axes.
+    Parameters
+    ----------
+    regression : dict
+        ``stats/regression.json`` as read: a dict per response with ``actual`` and
+        ``fitted`` (values in the regression's units); other entries are skipped.
+    units : dict, optional
+        A response's ``(factor, unit)``: the values are multiplied by the factor (e.g.
+        1e-3 to draw a stress regressed in Pa in kPa) and the unit goes on the axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
     """
     units = units or {}
     names = [k for k in regression if isinstance(regression[k], dict) and "fitted" in
@@ -161,7 +228,21 @@ def fit_plots(regression, units=None):
 
 def quasi_static(history, sigma0):
     """How far from quasi-static a run was: sigma1 at the top and bottom wall, the
-    sample-average (Love) stress, and sigma3 against the confining target."""
+    sample-average (Love) stress, and sigma3 against the confining target.
+
+    Parameters
+    ----------
+    history : pandas.DataFrame
+        ``history.csv``: ``axial_strain, sigma1, sigma3`` and, where present,
+        ``sigma1_bottom, love_yy`` (Pa; drawn in kPa); its loading stage is drawn.
+    sigma0 : float
+        The confining stress (Pa), the side walls' target.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
+    """
     fig = Figure(figsize=(10, 4), layout="constrained")
     ax, bx = fig.subplots(1, 2)
     h = _loading(history)
@@ -184,7 +265,18 @@ def quasi_static(history, sigma0):
 
 
 def method_comparison(indexes):
-    """omega_3 and omega_6+ of every method in the table, to compare side definitions."""
+    """omega_3 and omega_6+ of every method in the table, to compare side definitions.
+
+    Parameters
+    ----------
+    indexes : pandas.DataFrame
+        ``indexes.csv``: ``method, axial_strain`` and the number fractions.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
+    """
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, col in zip(axes, (NUMBER_COLUMNS[0], NUMBER_COLUMNS[-1])):
@@ -250,6 +342,11 @@ def sample_panels(snapshot, loops, type_column, title):
     type_column : str
         ``type`` (sides = particles around the loop) or ``junction_type``.
     title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
     """
     from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
     from matplotlib.patches import Patch
@@ -309,9 +406,20 @@ def image_comparison(image, world_to_pixel, positions, graph_loops, graph_type, 
         Exact loops (``particles`` and ``graph_type``).
     image_loops : pandas.DataFrame
         Loops from the image (``x, y`` in pixels, ``image_type``).
+    graph_type : str
+        The column of ``graph_loops`` with the loop type (``junction_type`` to compare
+        with the image's junction count).
+    image_type : str
+        The column of ``image_loops`` with the loop type.
     agree : (len(graph_loops),) bool ndarray
         Whether each exact loop has one image loop of its type inside it; the others are
         outlined in black.
+    title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
     """
     from matplotlib.collections import PolyCollection
     from matplotlib.patches import Patch
@@ -351,6 +459,11 @@ def field_curves(history, available):
         ``history.csv`` (the loading stage is drawn).
     available : set of str
         The columns it has (older runs lack the later ones; their panels say so).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot (nothing global changes); the report saves it as PNG.
     """
     fig = Figure(figsize=(13, 7.5), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
