@@ -42,6 +42,11 @@ _DEPENDENCIES = ("numpy", "scipy", "numba", "pandas", "statsmodels", "scikit-ima
 def run_config(run):
     """The run's parameters, engine and preset, compared with the paper's preset.
 
+    Parameters
+    ----------
+    run : str or os.PathLike
+        The run directory.
+
     Returns
     -------
     dict or None
@@ -80,6 +85,11 @@ def run_config(run):
 
 def versions(run):
     """mesoloop's version that made each result, and the dependencies' versions now.
+
+    Parameters
+    ----------
+    run : str or os.PathLike
+        The run directory.
 
     Returns
     -------
@@ -132,6 +142,14 @@ def stage_times(run, history):
     (the simulation from the parameter file, written as it starts, to the last write of the
     history; the analysis to the index table; the statistics to their summaries), which the
     sentences say.
+
+    Parameters
+    ----------
+    run : str or os.PathLike
+        The run directory.
+    history : pandas.DataFrame or None
+        Its ``history.csv`` as read (for the steps of the stages when ``simulation.json``
+        is missing).
 
     Returns
     -------
@@ -197,7 +215,18 @@ def _duration(seconds):
 
 def loading(history):
     """The loading stage of a history: the last isotropic row (axial strain 0, the state the
-    loading starts from) and the biaxial rows after it."""
+    loading starts from) and the biaxial rows after it.
+
+    Parameters
+    ----------
+    history : pandas.DataFrame or None
+        ``history.csv`` as read (``stage``, ``axial_strain``, the stresses in Pa).
+
+    Returns
+    -------
+    pandas.DataFrame or None
+        Those rows; a table without ``stage`` as it is, None as None.
+    """
     from .figures import _loading
 
     return _loading(history)
@@ -208,7 +237,19 @@ def _stress_ratio(h):
 
 
 def peak(history):
-    """The peak of q / sigma3 over the loading: ``(row, q / sigma3)``, or None."""
+    """The peak of q / sigma3 over the loading.
+
+    Parameters
+    ----------
+    history : pandas.DataFrame or None
+        ``history.csv`` as read (``stage``, ``axial_strain``, the stresses in Pa).
+
+    Returns
+    -------
+    (pandas.Series, float) or None
+        The history row of the peak and its q / sigma3 (dimensionless); None without
+        ``q`` and ``sigma3`` or without a finite ratio.
+    """
     h = loading(history)
     if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
         return None
@@ -225,7 +266,18 @@ RESIDUAL_SHARE = 0.1
 
 def residual(history):
     """The residual state: the rows of the last :data:`RESIDUAL_SHARE` of the loading's
-    strain range (at least the last row). Returns ``(rows, q / sigma3 of each)`` or None."""
+    strain range (at least the last row).
+
+    Parameters
+    ----------
+    history : pandas.DataFrame or None
+        ``history.csv`` as read (``stage``, ``axial_strain``, the stresses in Pa).
+
+    Returns
+    -------
+    (pandas.DataFrame, ndarray) or None
+        The rows and q / sigma3 of each (dimensionless); None without ``q`` and ``sigma3``.
+    """
     h = loading(history)
     if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
         return None
@@ -240,6 +292,11 @@ def quasi_static_verdict(history):
     The numbers: over the loading rows past the first (at axial strain 0 both walls carry
     sigma0), the median of the bottom wall's axial stress over the top wall's, and of the
     sample-average (Love) axial stress over the top wall's.
+
+    Parameters
+    ----------
+    history : pandas.DataFrame or None
+        ``history.csv`` as read (``stage``, ``axial_strain``, the stresses in Pa).
 
     Returns
     -------
