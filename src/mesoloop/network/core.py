@@ -198,7 +198,20 @@ class ContactNetwork:
                              "branch between them", self.source)
 
     def minimum_image(self, d):
-        """Map separation vectors ``d`` (K, 2) to their (Lees-Edwards) minimum image."""
+        """Map separation vectors ``d`` (K, 2) to their (Lees-Edwards) minimum image.
+
+        Parameters
+        ----------
+        d : (K, 2) array_like
+            Separation vectors, in the network's length unit.
+
+        Returns
+        -------
+        (K, 2) float64 ndarray
+            A copy; in a periodic cell each vector is shifted by whole cell lengths (and
+            the shear shift per y period) to the shortest image, in an open network as
+            given.
+        """
         d = np.array(d, dtype=np.float64, copy=True)
         if self.cell is None:
             return d
@@ -278,7 +291,13 @@ class ContactNetwork:
         return 2.0 * int(self.backbone_contacts.sum()) / n if n else 0.0
 
     def n_components(self):
-        """Connected components of the contact graph, isolated particles included."""
+        """Connected components of the contact graph, isolated particles included.
+
+        Returns
+        -------
+        int
+            0 for a network without particles.
+        """
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 

@@ -79,6 +79,21 @@ __all__ = [
 #: frame's time where the format has one, else None; ``index``: 0-based position among
 #: the frames; ``files``: ``((path, frame within that file), ...)`` per input.
 Frame = namedtuple("Frame", "step time index files")
+Frame.__doc__ = """One frame of a format's inputs.
+
+Attributes
+----------
+step : int
+    The producer's timestep (LAMMPS, LIGGGHTS), frame number (PeGS2), iteration (YADE),
+    the frame's number among the ``.fstat`` frames (MercuryDPM) or the number in the file
+    name.
+time : float or None
+    The frame's time where the format has one.
+index : int
+    0-based position among the frames of the inputs.
+files : tuple of (str, int)
+    ``(path, frame within that file)`` per input.
+"""
 
 
 @dataclass(frozen=True)
@@ -198,7 +213,13 @@ def _pick(frames, frame, step, source):
 
 
 def format_names():
-    """The names of the registered formats, in the registry's order."""
+    """The names of the registered formats, in the registry's order.
+
+    Returns
+    -------
+    list of str
+        The keys of :data:`FORMATS`.
+    """
     return list(FORMATS)
 
 
@@ -212,6 +233,13 @@ def parse_options(fmt, items):
 
     ``cell=LX,LY``, ``shear_shift=S``, ``scale=S`` (numbers), ``pair_columns=A,B``,
     ``force_column=NAME``, ``layout="pos id force delta"``.
+
+    Parameters
+    ----------
+    fmt : str
+        A format of :data:`FORMATS`.
+    items : iterable of str
+        ``KEY=VALUE`` texts.
 
     Returns
     -------
@@ -305,6 +333,15 @@ def read_frame(fmt, inputs, frame=-1, step=None, **options):
 
 def iter_frames(fmt, inputs, **options):
     """Every frame of the inputs, in order, listing them once.
+
+    Parameters
+    ----------
+    fmt : str
+        A format of :data:`FORMATS`.
+    inputs : sequence of path or glob pattern
+        The format's inputs (:func:`read_frame`).
+    **options
+        The format's reader options (:func:`read_frame`).
 
     Yields
     ------

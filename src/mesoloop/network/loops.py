@@ -87,6 +87,13 @@ class Loops:
 
         The same columns as :meth:`to_frame`, in a form that :mod:`mesoloop._csv` writes
         without building Python strings.
+
+        Returns
+        -------
+        list of (str, ndarray)
+            ``loop_id, sides, junction_sides, type, junction_type, area, perimeter, x, y,
+            pinched, holes`` (one value per loop) and last ``particles`` (an id list per
+            loop).
         """
         from .._csv import IdLists
 
@@ -111,6 +118,17 @@ class Loops:
         Columns: ``loop_id, sides, junction_sides, type, junction_type, area, perimeter,
         x, y, pinched, holes`` and, with ``particle_lists``, ``particles`` (the ids around
         the loop, space separated, counter-clockwise).
+
+        Parameters
+        ----------
+        particle_lists : bool, optional
+            Add the ``particles`` column (default True).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per loop; ``area`` in the network's length unit squared, ``x, y`` the
+            loop's centroid.
         """
         import pandas as pd  # here: the readers and the image command do without it
 
@@ -265,6 +283,12 @@ def euler_check(network, loops):
     ``Nl = Nc - Np + C`` loops; a periodic network whose largest cluster spans the cell in
     both directions has ``Nl = Nc - Np + C - 1`` (on a torus, ``Nl = Nc - Np`` for one
     spanning cluster).
+
+    Parameters
+    ----------
+    network : ContactNetwork
+    loops : Loops
+        Its loops (:func:`find_loops`).
 
     Returns
     -------

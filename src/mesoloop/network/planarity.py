@@ -803,7 +803,28 @@ def crossings_of_faces(network, mask, edges, fstart, fvert, fxy, area, perim, co
 
     The faces certify a network without crossings at little cost (see
     :func:`_certified`); only where they cannot is the full test
-    :func:`find_crossings` run. Returns what :func:`find_crossings` returns.
+    :func:`find_crossings` run.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+    mask : (M,) bool ndarray
+        The backbone contacts (``network.backbone_contacts``) whose faces were traced.
+    edges : (E, 2) int32 ndarray
+        Those contacts, particle indices.
+    fstart, fvert, fxy, area, perim : ndarray
+        The traced faces (``_kernels.trace_faces``): CSR offsets (F + 1,), vertices in
+        walk order (2E,), unwrapped corners (2E, 2), signed areas (F,) and perimeters (F,)
+        in the network's units.
+    contractible : (F,) bool ndarray
+        Faces that close in the plane (every face of an open network; in a periodic cell
+        those that do not wrap the torus).
+
+    Returns
+    -------
+    (K, 2) int64 ndarray
+        As :func:`find_crossings`: pairs of contact indices (rows of
+        ``network.contacts``); empty for a network that is planar as drawn.
     """
     if _certified(network, mask, edges, fstart, fvert, fxy, area, perim, contractible):
         return np.zeros((0, 2), dtype=np.int64)
@@ -811,7 +832,19 @@ def crossings_of_faces(network, mask, edges, fstart, fvert, fxy, area, perim, co
 
 
 def crossing_message(network, crossings):
-    """One sentence naming the first crossing pair (by particle ids) and the count."""
+    """One sentence naming the first crossing pair (by particle ids) and the count.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+    crossings : (K, 2) int ndarray
+        Crossing pairs of contact indices, K >= 1 (:func:`find_crossings`).
+
+    Returns
+    -------
+    str
+        The error message of :func:`mesoloop.network.find_loops`.
+    """
     (a, b), (c, d) = crossing_ids(network, crossings[:1])[0].tolist()
     n = len(crossings)
     more = "" if n == 1 else f" ({n} crossing pairs in all)"
@@ -822,6 +855,18 @@ def crossing_message(network, crossings):
 
 
 def crossing_ids(network, crossings):
-    """The crossing pairs as particle ids: shape (K, 2, 2), ``[[i, j], [k, l]]`` per pair."""
+    """The crossing pairs as particle ids.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+    crossings : (K, 2) array_like of int
+        Crossing pairs of contact indices (:func:`find_crossings`).
+
+    Returns
+    -------
+    (K, 2, 2) int64 ndarray
+        ``[[i, j], [k, l]]`` per pair: the particle ids of the two branches.
+    """
     crossings = np.asarray(crossings, dtype=np.int64).reshape(-1, 2)
     return network.ids[network.contacts[crossings]]

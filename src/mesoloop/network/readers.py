@@ -642,6 +642,22 @@ def read_snapshot(path):
     schema's one reader). Its ``contacts`` are particle-particle index pairs; the other
     arrays (``axial_strain``, ``volumetric_strain``, ``q``, ``walls``, ...) are attached as
     the attribute ``meta`` (a dict, scalars as Python numbers).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The snapshot ``.npz``.
+
+    Returns
+    -------
+    ContactNetwork
+        Positions (N, 2) in m, radii (N,) in m, contacts (M, 2), forces (M,) in N where
+        the snapshot has them; ``meta`` as above.
+
+    Raises
+    ------
+    InputError
+        A missing, unreadable or malformed snapshot.
     """
     from ..rundir import read_snapshot_arrays
 
@@ -657,7 +673,33 @@ def read_snapshot(path):
 
 def read_network(*, particles=None, contacts=None, lammps_dump=None, lammps_contacts=None,
                  rigidlibrary=None, snapshot=None, periodic=None):
-    """Read a network from exactly one kind of source (the command line's entry point)."""
+    """Read a network from exactly one kind of source (the command line's entry point).
+
+    Parameters
+    ----------
+    particles, contacts : path, optional
+        CSV files ``id,x,y,radius`` and ``i,j[,normal_force,shear_force]``, together
+        (:func:`read_csv_network`).
+    lammps_dump : path, optional
+        A LAMMPS text dump of atoms (:func:`read_lammps_dump`).
+    lammps_contacts : path, optional
+        With ``lammps_dump``: a LAMMPS local dump of the contacts.
+    rigidlibrary : path, optional
+        A RigidLibrary data folder (:func:`read_rigidlibrary`).
+    snapshot : path, optional
+        A mesoloop snapshot ``.npz`` (:func:`read_snapshot`).
+    periodic : (float, float), optional
+        Periodic cell lengths (LX, LY) of CSV input.
+
+    Returns
+    -------
+    ContactNetwork
+
+    Raises
+    ------
+    InputError
+        None or more than one kind of source, or a bad file.
+    """
     given = [particles is not None or contacts is not None, lammps_dump is not None,
              rigidlibrary is not None, snapshot is not None]
     if sum(given) != 1:

@@ -48,6 +48,16 @@ class Rendering:
 
         x goes right and y up in the network; rows go down in the image. Pixel ``(r, c)``
         has its centre at ``(col, row) = (c, r)``.
+
+        Parameters
+        ----------
+        xy : (K, 2) array_like
+            Points in the network's coordinates.
+
+        Returns
+        -------
+        (K, 2) float64 ndarray
+            ``(col, row)`` in pixels.
         """
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         col = (xy[:, 0] - self.origin[0]) * self.px_per_m + self.margin
@@ -55,8 +65,15 @@ class Rendering:
         return np.column_stack([col, row])
 
     def mapping(self):
-        """The pixel mapping as a JSON-ready dict: ``px_per_m``, ``origin``, ``margin_px``
-        and the image ``size`` [width, height] it belongs to."""
+        """The pixel mapping as a JSON-ready dict.
+
+        Returns
+        -------
+        dict
+            ``px_per_m`` (pixels per unit length), ``origin`` (the network point at the
+            margin's top-left corner), ``margin_px`` and the image ``size`` [width,
+            height] it belongs to.
+        """
         h, w = self.image.shape
         return {"px_per_m": self.px_per_m, "origin": [float(v) for v in self.origin],
                 "margin_px": self.margin, "size": [int(w), int(h)]}
@@ -68,6 +85,11 @@ class Rendering:
         image description, under :data:`RENDERING_KEY`. :func:`mesoloop.image.read_image`
         reads it back, so loop areas come out in m^2 and ``mesoloop image --truth`` needs no
         render options.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            ``.png``, ``.tif`` or ``.tiff``.
         """
         from PIL import Image
         from PIL.PngImagePlugin import PngInfo

@@ -25,6 +25,19 @@ def network_summary(network, loops, **parameters):
     crossing branches by particle ids, each branch as its two particles. It is empty
     unless the loops were traced with ``find_loops(..., allow_crossings=True)``; with any
     crossing the loops are faces of the drawing, not loops of a packing.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+    loops : Loops
+        Its loops (:func:`mesoloop.network.find_loops`).
+    **parameters
+        Recorded in the provenance (the command's inputs and options).
+
+    Returns
+    -------
+    dict
+        The keys above; fractions in [0, 1].
     """
     by_sides = loop_indexes(loops.sides, loops.area)
     by_junctions = loop_indexes(loops.junction_sides, loops.area)
@@ -60,7 +73,23 @@ def network_summary(network, loops, **parameters):
 
 
 def write_network_results(out, network, loops, **parameters):
-    """Write ``OUT/loops.csv`` and ``OUT/summary.json`` (atomically); return the summary."""
+    """Write ``OUT/loops.csv`` and ``OUT/summary.json`` (atomically).
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The output folder (created if missing).
+    network : ContactNetwork
+    loops : Loops
+        Its loops (one row each in ``loops.csv``, :meth:`Loops.columns`).
+    **parameters
+        Recorded in the summary's provenance.
+
+    Returns
+    -------
+    dict
+        The summary written (:func:`network_summary`).
+    """
     out = Path(out)
     summary = network_summary(network, loops, **parameters)
     write_columns(out / "loops.csv", loops.columns())
