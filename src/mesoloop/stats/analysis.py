@@ -58,7 +58,14 @@ class Analysis:
     strain_scale: float
 
     def pca_dict(self):
-        """Contents of ``pca.json`` (without provenance)."""
+        """Contents of ``pca.json`` (without provenance).
+
+        Returns
+        -------
+        dict
+            :meth:`PCAResult.to_dict` with the multicollinearity threshold and pairs,
+            ``n_rows``, the index unit of the source and the row labels.
+        """
         out = self.pca.to_dict()
         out["multicollinear_threshold"] = self.pearson.threshold
         out["multicollinear_pairs"] = self.pearson.to_dict()["multicollinear_pairs"]
@@ -69,7 +76,14 @@ class Analysis:
         return out
 
     def regression_dict(self):
-        """Contents of ``regression.json`` (without provenance): one entry per macro column."""
+        """Contents of ``regression.json`` (without provenance): one entry per macro column.
+
+        Returns
+        -------
+        dict
+            Response name -> :meth:`RegressionResult.to_dict` with ``unit_scale`` (the
+            factor the strains were multiplied by, 1 for q).
+        """
         out = {}
         for name, res in self.regressions.items():
             d = res.to_dict()
@@ -78,7 +92,15 @@ class Analysis:
         return out
 
     def tables(self):
-        """Every table as a DataFrame, keyed by its CSV file name."""
+        """Every table as a DataFrame, keyed by its CSV file name.
+
+        Returns
+        -------
+        dict of str to pandas.DataFrame
+            ``correlation.csv``, ``total_variance.csv``, ``unrotated_loadings.csv``,
+            ``rotated_loadings.csv``, ``score_coefficients.csv``, ``scores.csv`` and one
+            coefficient table per regression.
+        """
         p = self.pca
         comps = p.component_names
         tabs = {"correlation.csv": self.pearson.to_frame()}

@@ -119,13 +119,26 @@ class PearsonResult:
     flagged: list
 
     def to_frame(self):
-        """The matrix as a DataFrame with a leading ``variable`` column."""
+        """The matrix as a DataFrame with a leading ``variable`` column.
+
+        Returns
+        -------
+        pandas.DataFrame
+            (p, p + 1): ``variable`` and one column per variable.
+        """
         frame = pd.DataFrame(self.matrix, columns=self.variables)
         frame.insert(0, "variable", self.variables)
         return frame
 
     def to_dict(self):
-        """Plain-Python form for JSON."""
+        """Plain-Python form for JSON.
+
+        Returns
+        -------
+        dict
+            ``variables``, ``correlation`` (list of rows), ``threshold`` and
+            ``multicollinear_pairs`` (``[a, b, R]`` each).
+        """
         return {
             "variables": list(self.variables),
             "correlation": self.matrix.tolist(),
@@ -429,7 +442,17 @@ class PCAResult:
         return [f"F{k + 1}" for k in range(self.n_components)]
 
     def to_dict(self):
-        """Plain-Python form for JSON (matrices as lists of rows)."""
+        """Plain-Python form for JSON (matrices as lists of rows).
+
+        Returns
+        -------
+        dict
+            ``variables, components, correlation, eigenvalues, variance_pct,
+            cumulative_pct, n_components, n_components_rule, unrotated_loadings,
+            rotated_ss_loadings, rotated_variance_pct, rotated_cumulative_pct,
+            rotated_loadings, rotation_matrix, communalities, score_coefficients, mean,
+            std, scores, varimax_iterations, varimax_converged``.
+        """
         return {
             "variables": list(self.variables),
             "components": self.component_names,

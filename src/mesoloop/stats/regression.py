@@ -116,7 +116,15 @@ class RegressionResult:
     intercept_fitted_on_actual: float
 
     def coefficient_table(self):
-        """Tables 7-9 as a DataFrame: one row for the constant and one per predictor."""
+        """Tables 7-9 as a DataFrame: one row for the constant and one per predictor.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``term, coefficient, std_err, beta, t, p_value, ci95_low, ci95_high,
+            tolerance, vif`` (coefficients in the response's unit per unit score; beta,
+            tolerance and VIF empty for the constant).
+        """
         rows = [
             {
                 "term": "(constant)",
@@ -149,13 +157,27 @@ class RegressionResult:
         return pd.DataFrame(rows)
 
     def fit_table(self):
-        """Figure 18's points as a DataFrame with columns ``actual, fitted, residual``."""
+        """Figure 18's points as a DataFrame.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``actual, fitted, residual`` (n rows, in the response's unit).
+        """
         return pd.DataFrame(
             {"actual": self.actual, "fitted": self.fitted, "residual": self.actual - self.fitted}
         )
 
     def to_dict(self):
-        """Plain-Python form for JSON; per-predictor lists follow ``predictors``."""
+        """Plain-Python form for JSON; per-predictor lists follow ``predictors``.
+
+        Returns
+        -------
+        dict
+            ``response, predictors, n, coefficients, intercept, r2, adj_r2, F, p_value,
+            df_model, df_resid, std_err, t, p_values, ci95, beta, tolerance, vif``, the
+            intercept's statistics, ``residual_std``, ``fit_line`` and the fitted values.
+        """
         return {
             "response": self.response,
             "predictors": list(self.predictors),
