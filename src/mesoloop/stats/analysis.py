@@ -98,8 +98,9 @@ class Analysis:
         -------
         dict of str to pandas.DataFrame
             ``correlation.csv``, ``total_variance.csv``, ``unrotated_loadings.csv``,
-            ``rotated_loadings.csv``, ``score_coefficients.csv``, ``scores.csv`` and one
-            coefficient table per regression.
+            ``rotated_loadings.csv``, ``score_coefficients.csv``, ``scores.csv``, and per
+            response ``regression_<name>.csv`` (its coefficients) and ``fit_<name>.csv``
+            (actual against fitted), and ``regression_summary.csv``.
         """
         p = self.pca
         comps = p.component_names
