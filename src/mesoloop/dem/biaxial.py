@@ -101,6 +101,11 @@ class BiaxialResult:
 def record_strains(config):
     """Axial strains of the history rows and of the snapshots.
 
+    Parameters
+    ----------
+    config : DEMConfig
+        Its ``records`` intervals and ``protocol.max_axial_strain``.
+
     Returns
     -------
     history, snapshots : list of float
@@ -175,6 +180,11 @@ def make_engine(config, position, radius, walls, engine="builtin", **options):
     engine : {"builtin", "lammps"}
     **options
         Passed on to the engine's class (e.g. ``servo_every`` for LAMMPS).
+
+    Returns
+    -------
+    Engine
+        :class:`mesoloop.dem.DEMSystem` or :class:`mesoloop.dem.lammps.LammpsEngine`.
     """
     return _engine_class(engine)(position, radius, walls, EngineParameters.from_config(config),
                                   **options)
@@ -186,6 +196,12 @@ def system_from_config(config, engine="builtin"):
     The placement is shrunk to ``protocol.growth_packing_fraction`` (positions and radii
     scaled alike, so nothing overlaps); the masses and the time step are those of the full
     radii.
+
+    Parameters
+    ----------
+    config : DEMConfig
+        The sample (``sample.*``) and the growth's start (``protocol``).
+    engine : {"builtin", "lammps"}, optional
 
     Returns
     -------

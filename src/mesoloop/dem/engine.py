@@ -85,6 +85,15 @@ def check_disks(position, radius, walls):
     Every engine takes its geometry through this one check (shapes, finiteness, positive
     radii, ordered walls, centres inside).
 
+    Parameters
+    ----------
+    position : (N, 2) array_like
+        Disk centres (m).
+    radius : (N,) array_like
+        Disk radii (m), positive.
+    walls : (4,) array_like
+        ``x_left, x_right, y_bottom, y_top`` (m), left below right, bottom below top.
+
     Returns
     -------
     position : (N, 2) float
@@ -254,7 +263,13 @@ class DEMSystem(Engine):
 
     # ------------------------------------------------------------------ walls
     def set_radius(self, radius):
-        """Give the disks new radii (masses stay); the lists are rebuilt before the next step."""
+        """Give the disks new radii (masses stay); the lists are rebuilt before the next step.
+
+        Parameters
+        ----------
+        radius : (N,) array_like
+            The new radii (m).
+        """
         self.radius = np.array(radius, dtype=np.float64)
         self.needs_rebuild = True
 
@@ -486,6 +501,12 @@ class DEMSystem(Engine):
         ----------
         friction : float, optional
             Coulomb limit used to clip the stored shear forces (default: the system's).
+
+        Returns
+        -------
+        Measurement
+            Contacts, forces (N per unit thickness), wall stresses (Pa), the Love stress
+            and the unbalanced-force ratio of the state.
         """
         mu = self.friction if friction is None else float(friction)
         if self.needs_rebuild:
@@ -512,14 +533,33 @@ class DEMSystem(Engine):
                 "needs_rebuild", "parallel", "fire_max_dt", "fire_wall_mass")
 
     def state_dict(self):
-        """Everything the future of the run depends on, as a dict of numpy arrays."""
+        """Everything the future of the run depends on, as a dict of numpy arrays.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``a_<name>`` for the arrays (positions, velocities, shear springs, walls, ...)
+            and ``s_<name>`` for the scalars (0-d arrays); :meth:`from_state_dict` takes it
+            back.
+        """
         out = {f"a_{k}": np.array(getattr(self, k)) for k in self._ARRAYS}
         out.update({f"s_{k}": np.array(getattr(self, k)) for k in self._SCALARS})
         return out
 
     @classmethod
     def from_state_dict(cls, state):
-        """The system :meth:`state_dict` was taken from, exactly."""
+        """The system :meth:`state_dict` was taken from, exactly.
+
+        Parameters
+        ----------
+        state : dict of str to ndarray
+            A :meth:`state_dict` (e.g. read back from a checkpoint).
+
+        Returns
+        -------
+        DEMSystem
+            Its arrays copies of those in ``state``.
+        """
         self = cls.__new__(cls)
         # absent from the states of versions before FIRE: a relaxation not started
         state = {"a_fire": np.zeros(K.FIRE_SIZE), "s_fire_max_dt": np.array(

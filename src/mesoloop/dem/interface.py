@@ -299,8 +299,10 @@ def wall_settings(modes, targets, integral_steps=None):
 class Engine(abc.ABC):
     """Disks between four rigid walls, advanced in chunks of steps by the protocol.
 
-    Attributes every engine has
-    ---------------------------
+    Every engine has the attributes below.
+
+    Attributes
+    ----------
     name : str
         ``"builtin"`` or ``"lammps"`` (recorded in checkpoints and the run's files).
     n : int
@@ -336,7 +338,13 @@ class Engine(abc.ABC):
 
     @abc.abstractmethod
     def set_radius(self, radius):
-        """Give the disks new radii (the radius growth of the isotropic stage); masses stay."""
+        """Give the disks new radii (the radius growth of the isotropic stage); masses stay.
+
+        Parameters
+        ----------
+        radius : (N,) array_like
+            The new radii (m).
+        """
 
     @abc.abstractmethod
     def set_walls(self, modes, targets, integral_steps=None):
@@ -358,14 +366,45 @@ class Engine(abc.ABC):
     def run(self, n_steps, *, friction=None, stop_height=-1.0):
         """Advance up to ``n_steps`` steps with disk-disk friction ``friction``.
 
-        Stops after the step at which ``walls[3] - walls[2] <= stop_height``. Returns the
-        number of steps done. Raises :class:`BlowUpError` naming the step and the disk
-        when a disk gets a non-finite position or leaves the box.
+        Stops after the step at which ``walls[3] - walls[2] <= stop_height``.
+
+        Parameters
+        ----------
+        n_steps : int
+            Most steps to do.
+        friction : float, optional
+            Disk-disk Coulomb coefficient of these steps (default: the engine's).
+        stop_height : float, optional
+            Stop once the box is this high or lower (m); negative: never.
+
+        Returns
+        -------
+        int
+            The number of steps done.
+
+        Raises
+        ------
+        BlowUpError
+            Naming the step and the disk, when a disk gets a non-finite position or
+            leaves the box.
         """
 
     def relax(self, n_steps, *, friction=None):
         """Up to ``n_steps`` steps of the FIRE minimiser, the servo walls among its degrees
-        of freedom (engines with ``has_fire``); returns the steps done."""
+        of freedom (engines with ``has_fire``).
+
+        Parameters
+        ----------
+        n_steps : int
+            Most steps to do.
+        friction : float, optional
+            Disk-disk Coulomb coefficient (default: the engine's).
+
+        Returns
+        -------
+        int
+            The steps done.
+        """
         raise NotImplementedError(f"the {self.name} engine has no FIRE relaxation")
 
     def end_relaxation(self):
@@ -374,16 +413,42 @@ class Engine(abc.ABC):
 
     @abc.abstractmethod
     def measure(self, friction=None):
-        """A :class:`Measurement` of the current state (nothing is changed)."""
+        """A :class:`Measurement` of the current state (nothing is changed).
+
+        Parameters
+        ----------
+        friction : float, optional
+            Coulomb limit used to clip the stored shear forces (default: the engine's).
+
+        Returns
+        -------
+        Measurement
+        """
 
     @abc.abstractmethod
     def state_dict(self):
-        """Everything the future of the run depends on, as a dict of numpy arrays."""
+        """Everything the future of the run depends on, as a dict of numpy arrays.
+
+        Returns
+        -------
+        dict of str to ndarray
+            What :meth:`from_state_dict` takes back (a checkpoint holds it).
+        """
 
     @classmethod
     @abc.abstractmethod
     def from_state_dict(cls, state):
-        """The engine :meth:`state_dict` was taken from."""
+        """The engine :meth:`state_dict` was taken from.
+
+        Parameters
+        ----------
+        state : dict of str to ndarray
+            A :meth:`state_dict`.
+
+        Returns
+        -------
+        Engine
+        """
 
     def agree(self, value):
         """``value`` as rank 0 has it, on every rank (a broadcast; the identity here).
@@ -391,6 +456,16 @@ class Engine(abc.ABC):
         The protocol's decisions that do not come from the simulated state (the clock of
         the periodic checkpoint, a signal that reached one process) must be the same on
         every MPI rank, since what follows (a checkpoint, a stop) is collective.
+
+        Parameters
+        ----------
+        value : object
+            Picklable; rank 0's is kept.
+
+        Returns
+        -------
+        object
+            Rank 0's ``value``.
         """
         return value
 

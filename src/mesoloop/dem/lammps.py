@@ -329,7 +329,18 @@ thickness
         self._needs_init = True
 
     def agree(self, value):
-        """``value`` as rank 0 has it, on every rank (see :meth:`Engine.agree`)."""
+        """``value`` as rank 0 has it, on every rank (see :meth:`Engine.agree`).
+
+        Parameters
+        ----------
+        value : object
+            Picklable; rank 0's is broadcast.
+
+        Returns
+        -------
+        object
+            Rank 0's ``value``.
+        """
         if self.comm is None or self.n_ranks == 1:
             return value
         return self.comm.bcast(value, root=0)
@@ -587,6 +598,15 @@ thickness
 
         The servo law is applied at once to the forces of the current state, so the walls'
         next step follows the new modes, as in the built-in engine.
+
+        Parameters
+        ----------
+        modes : sequence of 4 str
+            ``"velocity"`` or ``"servo"`` per wall (left, right, bottom, top).
+        targets : sequence of 4 float
+            The wall's speed (m/s) or target stress (Pa).
+        integral_steps : sequence of 4 float, optional
+            Integral time, in steps, of each servo wall's PI law (0: proportional only).
         """
         self.wall_mode, self.wall_target, self.wall_integral_steps = wall_settings(
             modes, targets, integral_steps)
@@ -601,6 +621,11 @@ thickness
         In the deformability mode the stiffness types are kept when the radii are those of
         the types times one factor (the radius growth), and redrawn otherwise with the same
         number of types (an :class:`InputError` if the error then exceeds ``kn_tolerance``).
+
+        Parameters
+        ----------
+        radius : (N,) array_like
+            The new radii (m), positive and finite.
         """
         rad = np.array(radius, dtype=np.float64)
         if rad.shape != (self.n,) or not np.all(np.isfinite(rad)) or np.any(rad <= 0):
@@ -650,6 +675,20 @@ thickness
         ``friction`` changes the disk-disk Coulomb coefficient through ``pair_coeff`` (the
         shear histories are kept). A blow-up is seen at the end of the call (a non-finite
         position, or a centre beyond a wall) or when LAMMPS loses a disk out of its box.
+
+        Parameters
+        ----------
+        n_steps : int
+            Most steps to do.
+        friction : float, optional
+            Disk-disk Coulomb coefficient of these steps (default: the engine's).
+        stop_height : float, optional
+            Stop once the box is this high or lower (m); negative: never.
+
+        Returns
+        -------
+        int
+            The number of steps done.
         """
         mu = self.mu if friction is None else float(friction)
         if mu != self.mu:
@@ -719,7 +758,18 @@ thickness
 
     # ------------------------------------------------------------------ measuring
     def pair_kn(self, i, j):
-        """(M,) normal stiffness of the disk pairs ``(i, j)`` as LAMMPS uses it, N/m."""
+        """The normal stiffness of disk pairs as LAMMPS uses it.
+
+        Parameters
+        ----------
+        i, j : (M,) int array_like
+            Disk indices of the pairs.
+
+        Returns
+        -------
+        (M,) float64 ndarray
+            kn of each pair, N/m (per the run's thickness).
+        """
         p = self._p
         base = p["emod_t"] if p["mode"] == "deformability" else p["kn_const"]
         return base * self.kn_table[self.types[i], self.types[j]]
@@ -730,8 +780,17 @@ thickness
         Disk-disk contacts come from ``compute property/local patom1 patom2`` and ``compute
         pair/local force p1 p2`` (normal force and the shear force vector of LAMMPS's own
         contact law, with the stored history), wall contacts from the wall fixes' contact
-        arrays; sums and the Love stress as the built-in engine forms them. ``friction`` clips
-        the shear forces further (LAMMPS has clipped them to its own coefficient already).
+        arrays; sums and the Love stress as the built-in engine forms them.
+
+        Parameters
+        ----------
+        friction : float, optional
+            Clips the shear forces further (LAMMPS has clipped them to its own
+            coefficient already); default the engine's.
+
+        Returns
+        -------
+        Measurement
         """
         mu = self.mu if friction is None else float(friction)
         if self._needs_init:
@@ -890,6 +949,12 @@ thickness
         motion and the parameters. Collective: every rank calls it; the dict is complete on
         every rank. The run continues with LAMMPS's full setup after a checkpoint (as a
         resumed one does), so an uninterrupted run and a resumed one take the same steps.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``restart`` and the Python side's arrays and scalars; :meth:`from_state_dict`
+            takes it back.
         """
         path = None
         tmp = None
@@ -922,6 +987,17 @@ thickness
         """The engine :meth:`state_dict` was taken from, on the ranks of ``comm``.
 
         Any number of ranks may resume a state written by any other number.
+
+        Parameters
+        ----------
+        state : dict of str to ndarray
+            A :meth:`state_dict`.
+        comm : mpi4py.MPI.Comm, optional
+            The ranks to run on (default ``COMM_WORLD`` where mpi4py is installed).
+
+        Returns
+        -------
+        LammpsEngine
         """
         self = cls.__new__(cls)
         p = {}
