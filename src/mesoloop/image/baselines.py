@@ -55,7 +55,25 @@ def _peaks(resp, min_distance, threshold_rel):
 
 
 def fast_corners(grey, *, n=9, threshold=0.02, min_distance=3):
-    """FAST corners (col, row) of a grey image (uint8)."""
+    """FAST corners (col, row) of a grey image (uint8).
+
+    Parameters
+    ----------
+    grey : (H, W) uint8 ndarray
+        The image (Image III as grey values, :func:`grey_assigned`).
+    n : int, optional
+        Contiguous circle pixels that must all be brighter or darker
+        (:func:`skimage.feature.corner_fast`).
+    threshold : float, optional
+        Brightness threshold on the image scaled to [0, 1].
+    min_distance : int, optional
+        Smallest distance between two corners, pixels.
+
+    Returns
+    -------
+    (K, 2) float64 ndarray
+        ``(col, row)`` of each corner, pixels.
+    """
     from skimage.feature import corner_fast
 
     img = grey.astype(np.float64) / 255.0
@@ -64,7 +82,26 @@ def fast_corners(grey, *, n=9, threshold=0.02, min_distance=3):
 
 
 def harris_corners(grey, *, k=0.05, sigma=1.0, min_distance=3, threshold_rel=0.01):
-    """Harris corners (col, row) of a grey image (uint8)."""
+    """Harris corners (col, row) of a grey image (uint8).
+
+    Parameters
+    ----------
+    grey : (H, W) uint8 ndarray
+        The image (Image III as grey values, :func:`grey_assigned`).
+    k : float, optional
+        Harris' sensitivity factor (:func:`skimage.feature.corner_harris`).
+    sigma : float, optional
+        Gaussian window, pixels.
+    min_distance : int, optional
+        Smallest distance between two corners, pixels.
+    threshold_rel : float, optional
+        Smallest response kept, as a fraction of the largest.
+
+    Returns
+    -------
+    (K, 2) float64 ndarray
+        ``(col, row)`` of each corner, pixels.
+    """
     from skimage.feature import corner_harris
 
     resp = corner_harris(grey.astype(np.float64) / 255.0, method="k", k=k, sigma=sigma)

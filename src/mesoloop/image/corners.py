@@ -83,7 +83,24 @@ def group_corners(mask):
 
 
 def corner_centroids(pixels, ids, n, width):
-    """Centroid (col, row) of each corner, shape (n, 2)."""
+    """Centroid (col, row) of each corner.
+
+    Parameters
+    ----------
+    pixels : (P,) int ndarray
+        Flat indices (row * width + col) of the corner pixels.
+    ids : (P,) int ndarray
+        The corner each pixel belongs to, in [0, n).
+    n : int
+        Number of corners.
+    width : int
+        Image width, pixels.
+
+    Returns
+    -------
+    (n, 2) float64 ndarray
+        ``(col, row)`` of each corner's centroid, pixels.
+    """
     if n == 0:
         return np.zeros((0, 2))
     rr = (pixels // width).astype(np.float64)

@@ -16,6 +16,10 @@ __all__ = ["true_corners", "match_loops", "evaluate", "corner_scores", "truth_fr
 def true_corners(network):
     """Centres of the particles with 3 or more backbone contacts (what Q-Y should find).
 
+    Parameters
+    ----------
+    network : mesoloop.network.ContactNetwork
+
     Returns
     -------
     ndarray, shape (K, 2)

@@ -33,6 +33,13 @@ _OUTER = (255, 255, 255)
 def summarize(result, *, include_border=False):
     """The summary of one recognition (what ``summary.json`` holds, less provenance).
 
+    Parameters
+    ----------
+    result : ImageLoops
+        From :func:`mesoloop.image.recognize`.
+    include_border : bool, optional
+        Count the loops cut by the image border too.
+
     Returns
     -------
     dict
@@ -155,6 +162,13 @@ def step_images(result, probe=None):
     domains after the lines are given away. IV: III dimmed with the corner pixels white.
     V: the corners only, one colour each. VI: each domain shaded by the number of corners
     it received, corners marked.
+
+    Parameters
+    ----------
+    result : ImageLoops
+        From :func:`mesoloop.image.recognize` (its labels, lines and corners).
+    probe : int, optional
+        Not used: the corners are the result's own.
 
     Returns
     -------
@@ -360,6 +374,11 @@ def expand_inputs(items):
     Files that this module wrote (the overlays and step images in an ``OUT/<stem>/``
     folder, which a pattern such as ``'D/**/*.png'`` matches on a second run into ``D``)
     are not inputs: a pattern skips them; naming one explicitly is refused.
+
+    Parameters
+    ----------
+    items : iterable of str or os.PathLike
+        File names and glob patterns (``**`` recursive).
 
     Returns
     -------

@@ -104,7 +104,18 @@ class ImageLoops:
         return self.labels.shape
 
     def loops(self, include_border=False):
-        """The loop table, without the domains cut by the image border by default."""
+        """The loop table, without the domains cut by the image border by default.
+
+        Parameters
+        ----------
+        include_border : bool, optional
+            Keep the domains cut by the image border.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Rows of :attr:`table` (one per domain).
+        """
         t = self.table
         return t if include_border else t[~t["border"]]
 
