@@ -13,7 +13,13 @@ __all__ = ["default_jobs", "map_tasks"]
 
 
 def default_jobs():
-    """The number of processes analyses use by default: the cores this process may use."""
+    """The number of processes analyses use by default: the cores this process may use.
+
+    Returns
+    -------
+    int
+        At least 1: the CPU affinity's size where the system has one, else the CPU count.
+    """
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on every system

@@ -108,6 +108,16 @@ def loop_type_code(sides):
     """The integer code of a loop type in the ``.vtp`` output: ``min(sides, 6)``.
 
     3, 4, 5 and 6 are L3, L4, L5 and L6+; 1 and 2 are loops of fewer than 3 sides (no type).
+
+    Parameters
+    ----------
+    sides : array_like of int
+        Side counts of the loops.
+
+    Returns
+    -------
+    int64 ndarray
+        The codes, the shape of ``sides``.
     """
     return np.minimum(np.asarray(sides, dtype=np.int64), 6)
 

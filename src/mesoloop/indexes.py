@@ -82,6 +82,11 @@ def loop_indexes(sides, area, include=None):
 def index_columns(indexes):
     """Flatten :func:`loop_indexes` output into the table columns used by ``stats``.
 
+    Parameters
+    ----------
+    indexes : dict
+        What :func:`loop_indexes` returns.
+
     Returns
     -------
     dict

@@ -138,6 +138,15 @@ def jpeg_with_noise(img, rng, *, quality=60, noise=0.05):
     ----------
     img : ndarray of uint8, shape (H, W) or (H, W, 3)
     rng : numpy.random.Generator
+    quality : int, optional
+        JPEG quality, 1-95.
+    noise : float, optional
+        Standard deviation of the noise as a fraction of 255.
+
+    Returns
+    -------
+    ndarray of uint8
+        The shape of ``img``.
     """
     import io
 
@@ -157,9 +166,21 @@ VARIANTS = ("plain", "colour", "inverted", "jpeg_noise")
 def degrade(img, variant, seed=0):
     """One of the accuracy tests' variants of a rendered image.
 
-    ``"plain"`` as it is, ``"colour"`` (:func:`colour_lines`), ``"inverted"`` (light lines
-    on dark) or ``"jpeg_noise"`` (:func:`jpeg_with_noise` with a generator seeded by
-    ``seed``).
+    Parameters
+    ----------
+    img : ndarray of uint8, shape (H, W)
+        A rendered contact-network image (dark lines on white).
+    variant : str
+        One of :data:`VARIANTS`: ``"plain"`` as it is, ``"colour"``
+        (:func:`colour_lines`), ``"inverted"`` (light lines on dark) or ``"jpeg_noise"``
+        (:func:`jpeg_with_noise`).
+    seed : int, optional
+        Seed of the noise of ``"jpeg_noise"``.
+
+    Returns
+    -------
+    ndarray of uint8
+        (H, W), or (H, W, 3) for ``"colour"``.
     """
     if variant == "plain":
         return img
