@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mesoloop import _rigidity_kernels as K
 from mesoloop.errors import InputError
 from mesoloop.network import ContactNetwork
 from mesoloop.rigidity import RigidClusters, rigid_clusters, rigid_skeleton_loops
@@ -149,6 +150,15 @@ def test_floppy_modes_equal_nullity_of_rigidity_matrix(case):
             # the disks' own geometry is special: never fewer zero modes than generic
             disks = disk_rigidity_matrix(xy, radii, contacts, sliding, True)
             assert nullity(disks, 3 * len(xy)) >= rc.floppy_modes
+    # the bar-joint game with rigid bodies accepts exactly the edges of the plain game
+    eu, ev = (np.ascontiguousarray(contacts[:, c], dtype=np.int64) for c in (0, 1))
+    n = len(xy)
+    ends, other = np.concatenate([eu, ev]), np.concatenate([ev, eu])
+    start = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=n))])
+    fast = K.pebble_game_bodies(n, 2, 3, eu, ev, start,
+                                np.ascontiguousarray(other[np.argsort(ends, kind="stable")]))
+    plain = K.pebble_game(n, 2, 3, eu, ev, np.ones(len(eu), bool))
+    assert np.array_equal(fast[0], plain[1])
 
 
 @pytest.mark.parametrize("frictional", [True, False])
@@ -297,6 +307,9 @@ def test_rattlers_and_walls_options():
     fixed = rigid_clusters(net, walls="fixed")
     assert fixed.floppy_modes == 1  # the rattler's rolling; the walls hold the rest
     assert fixed.touches_walls[0]
+    # frictionless: the walls are one body too (not a point), so the lattice is held
+    assert rigid_clusters(net, walls="fixed", frictional=False).floppy_modes == 1
+    assert rigid_clusters(net, frictional=False).floppy_modes == 3 + 1
     with pytest.raises(InputError, match="walls"):
         rigid_clusters(ContactNetwork(xy, r, c), walls="fixed")
     with pytest.raises(InputError, match="rattlers"):
@@ -336,10 +349,34 @@ def test_rigid_skeleton_loops():
 
 
 # -- RigidLibrary's data --------------------------------------------------------------------
+# Reference values: RigidLibrary itself (github.com/silkehenkes/RigidLibrary, commit ca1b63ad,
+# Pebbles.py's (3, 3) game and rigid_cluster()) run on the same files with its own reading
+# rules (see docs/rigidity.md): free pebbles, failed bonds, cluster sizes and bond counts.
 
 @pytest.mark.shared
-def test_rigidlibrary_simulation_counts(shared_dir):
-    """DataSim frame 5000: the file's sliding flags give the constraint count."""
+def test_rigidlibrary_experiment_as_rigidlibrary_counts_it(shared_dir):
+    """DataPrajima frame 100: the rows with i > j, walls left out, |f_t| / f_n > mu."""
+    folder = shared_dir / "data" / "rigidlibrary" / "DataPrajima"
+    pos = np.loadtxt(folder / "particle_positions.txt", delimiter=",")
+    adj = np.loadtxt(folder / "Adjacency_list.txt", delimiter=",")
+    pos, adj = pos[pos[:, 0] == 100], adj[adj[:, 0] == 100]
+    index = {int(p): k for k, p in enumerate(pos[:, 1])}
+    rows = adj[(adj[:, 1] > adj[:, 2]) & (adj[:, 2] > 0)]
+    contacts = np.array([(index[int(i)], index[int(j)]) for i, j in rows[:, 1:3]])
+    net = ContactNetwork(pos[:, 2:4], pos[:, 4], contacts, normal_force=rows[:, 4],
+                         shear_force=rows[:, 3])
+    rc = rigid_clusters(net, sliding=np.abs(rows[:, 3]) / rows[:, 4] > 0.3)
+    assert (net.n_contacts, int(rc.sliding.sum()), rc.n_constraints) == (748, 129, 1367)
+    assert rc.floppy_modes == 325 and rc.n_redundant == 87
+    assert rc.cluster_particles.tolist() == [330, 5, 3, 3]
+    bonds = [int(rc.constraints[rc.contact_label == c].sum()) for c in range(4)]
+    assert bonds == [1074, 12, 6, 6]
+    assert int((rc.particle_cluster_count > 0).sum()) == 341
+
+
+@pytest.mark.shared
+def test_rigidlibrary_simulation_as_rigidlibrary_counts_it(shared_dir):
+    """DataSim frame 5000: the file's sliding flags, the game on the one periodic cell."""
     from mesoloop.network import read_rigidlibrary
 
     folder = shared_dir / "data" / "rigidlibrary" / "DataSim"
@@ -350,7 +387,7 @@ def test_rigidlibrary_simulation_counts(shared_dir):
     key = {tuple(sorted(p)): bool(f) for p, f in zip(raw[:, :2].astype(int), raw[:, 4])}
     sliding = np.array([key[tuple(sorted(net.ids[p]))] for p in net.contacts])
     rc = rigid_clusters(net, sliding=sliding)
-    assert rc.n_constraints == 2 * 1928 - int(raw[:, 4].sum())
-    assert rc.n_dof == 3 * 1024
-    assert rc.floppy_modes == rc.n_dof - rc.n_independent
-    assert rc.n_clusters >= 1
+    assert rc.n_constraints == 2 * 1928 - int(raw[:, 4].sum()) == 3315
+    assert rc.floppy_modes == 87 and rc.n_redundant == 330
+    assert rc.cluster_particles.tolist() == [996] and rc.cluster_contacts[0] == 1928
+    assert rc.spans_x[0] and rc.spans_y[0]

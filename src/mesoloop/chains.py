@@ -259,12 +259,22 @@ class ForceChains:
         axis : float
             The axis' direction in degrees from x (90: y, the loading axis of the biaxial
             test, whose top wall moves).
+
+        Returns
+        -------
+        (n_chains,) float64 ndarray
+            Degrees in [0, 90].
         """
         d = np.abs(np.mod(self.orientation - float(axis), 180.0))
         return np.minimum(d, 180.0 - d)
 
     def summary(self, axis=90.0):
         """The chain columns of ``indexes.csv`` (:data:`CHAIN_COLUMNS`).
+
+        Parameters
+        ----------
+        axis : float
+            The axis of ``chain_angle_to_axis``, degrees from x (90: the loading axis).
 
         Returns
         -------
@@ -293,7 +303,13 @@ class ForceChains:
     def columns(self):
         """The chain table (one row a chain) as ``(name, values)`` pairs: ``chain_id,
         n_particles, path_length, mean_stress, orientation, closed, particles`` (the ids
-        along the path), for :func:`mesoloop._csv.write_columns`."""
+        along the path), for :func:`mesoloop._csv.write_columns`.
+
+        Returns
+        -------
+        list of (str, ndarray)
+            One value per chain in each column; ``particles`` an id list per chain.
+        """
         from ._csv import IdLists
 
         return [
