@@ -112,12 +112,34 @@ class RigidClusters:
         return self.spans_x | self.spans_y
 
     def particles_of(self, label):
-        """Particle indices (sorted) of cluster ``label``."""
+        """Particle indices (sorted) of cluster ``label``.
+
+        Parameters
+        ----------
+        label : int
+            A cluster, in ``[0, n_clusters)``.
+
+        Returns
+        -------
+        int64 ndarray
+            A copy.
+        """
         offsets, members = self._members
         return members[offsets[label]:offsets[label + 1]].copy()
 
     def contacts_of(self, label):
-        """Contact indices (rows of the network's ``contacts``) of cluster ``label``."""
+        """Contact indices (rows of the network's ``contacts``) of cluster ``label``.
+
+        Parameters
+        ----------
+        label : int
+            A cluster, in ``[0, n_clusters)``.
+
+        Returns
+        -------
+        int64 ndarray
+            Sorted.
+        """
         return np.flatnonzero(self.contact_label == label)
 
     # -- whole sample -----------------------------------------------------------------------
@@ -190,17 +212,47 @@ class RigidClusters:
 
     # -- the rigid skeleton -----------------------------------------------------------------
     def skeleton(self, network):
-        """The network of the rigid-cluster contacts alone (see :func:`rigid_skeleton`)."""
+        """The network of the rigid-cluster contacts alone (see :func:`rigid_skeleton`).
+
+        Parameters
+        ----------
+        network : mesoloop.network.ContactNetwork
+            The network these clusters were found in.
+
+        Returns
+        -------
+        mesoloop.network.ContactNetwork
+        """
         return rigid_skeleton(network, self)
 
     def skeleton_loops(self, network):
-        """The loops of the rigid skeleton (see :func:`rigid_skeleton_loops`)."""
+        """The loops of the rigid skeleton (see :func:`rigid_skeleton_loops`).
+
+        Parameters
+        ----------
+        network : mesoloop.network.ContactNetwork
+            The network these clusters were found in.
+
+        Returns
+        -------
+        mesoloop.network.Loops
+        """
         return rigid_skeleton_loops(network, self)
 
     def skeleton_indexes(self, network):
         """L3..L6+ of the rigid skeleton's loops, as :func:`mesoloop.indexes.loop_indexes`.
 
         Side counts are ``sides`` (particles around the loop), as in the loop tables.
+
+        Parameters
+        ----------
+        network : mesoloop.network.ContactNetwork
+            The network these clusters were found in.
+
+        Returns
+        -------
+        dict
+            As :func:`mesoloop.indexes.loop_indexes`.
         """
         from .indexes import loop_indexes
 

@@ -149,6 +149,18 @@ class LoopTransitions:
         Counts of events (``tr_born``, ``tr_gone``: loops), the fraction of the loops
         before that are kept, and events per unit of ``strain_step`` (NaN where the step is
         0 or unknown).
+
+        Parameters
+        ----------
+        strain_step : float, optional
+            The axial strain between the two snapshots (its sign is ignored).
+
+        Returns
+        -------
+        dict
+            One value per column of :data:`TRANSITION_COLUMNS`: ``tr_kept, tr_merged,
+            tr_split, tr_rearranged, tr_born, tr_gone`` (counts),
+            ``tr_kept_fraction``, the rates per unit strain and ``tr_balance_holds``.
         """
         step = abs(float(strain_step))
         per = (lambda v: v / step) if step > 0 else (lambda v: np.nan)
