@@ -131,6 +131,13 @@ def colour_strength(rgb, hue=None, tolerance=DEFAULT_TOLERANCE):
 def colour_classes(rgb, *, min_fraction=0.002):
     """The colour classes of an image that ``"auto"`` tries.
 
+    Parameters
+    ----------
+    rgb : ndarray of uint8, shape (H, W, 3)
+        The image (subsampled to about 250,000 pixels for the count).
+    min_fraction : float, optional
+        Smallest share of the saturated pixels that makes a class.
+
     Returns
     -------
     list of str
@@ -451,6 +458,18 @@ def network_score(branches, width):
     score is the summed chord length of the straight branches minus that of the curved
     ones, in pixels. A contact network drawn as lines between centres scores about its
     total line length; particle outlines, text and filled areas score below zero.
+
+    Parameters
+    ----------
+    branches : list of ndarray of int64, shape (K, 2)
+        The skeleton's branches as pixel ``(row, col)`` paths (:func:`skeleton_branches`).
+    width : float
+        The line width, pixels.
+
+    Returns
+    -------
+    float
+        Straight minus curved chord length, pixels.
     """
     score = 0.0
     for br in branches:
@@ -512,6 +531,15 @@ def choose_colour(rgb, *, tolerance=DEFAULT_TOLERANCE, source=None):
     (:func:`close_small_gaps`), and scored by :func:`network_score` (straight minus curved
     skeleton length); the best class wins. Particle outlines (circles), text and filled
     areas score below zero and are never chosen.
+
+    Parameters
+    ----------
+    rgb : ndarray of uint8, shape (H, W, 3)
+        The image.
+    tolerance : float, optional
+        Half-width of each named class's hue window, degrees.
+    source : str, optional
+        Named in the error (the image's file).
 
     Returns
     -------
