@@ -52,13 +52,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .rundir import CHAIN_COLUMNS
 
 __all__ = ["ForceChains", "force_chains", "particle_stress", "principal_stresses",
            "draw_chains", "CHAIN_COLUMNS"]
 
-#: Columns of ``indexes.csv`` that :meth:`ForceChains.summary` gives (see its docstring).
-CHAIN_COLUMNS = ("n_chains", "chain_particle_fraction", "chain_mean_particles",
-                 "chain_mean_length", "chain_stress_ratio", "chain_angle_to_axis")
 
 
 def _wall_arrays(network):

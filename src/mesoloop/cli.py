@@ -63,6 +63,14 @@ def _progress_option(func):
                         help="Progress bars on stderr (a line every 30 s into a file).")(func)
 
 
+def _measures_option(func):
+    """``--measures``: which measures of each snapshot go into indexes.csv."""
+    return click.option("--measures", default=None, metavar="LIST",
+                        help="Measures of each snapshot, comma separated: loops, rigidity, "
+                             "chains, transitions, or all (the default; loops are always "
+                             "computed).")(func)
+
+
 def _jobs_options(func):
     """``--jobs`` and ``--dask``: where the analysis of many snapshots or images runs."""
     func = click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
@@ -177,16 +185,29 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
 @click.option("--allow-crossings", is_flag=True,
               help="Trace a network whose branches cross and list the crossings in "
                    "summary.json instead of refusing it.")
-def network(out, allow_crossings, **inputs):
+@click.option("--measures", default="loops", show_default=True, metavar="LIST",
+              help="Also: chains (OUT/chains.csv, needs contact forces), rigidity "
+                   "(OUT/rigidity.json, the rigid skeleton's loops in summary.json); comma "
+                   "separated, or all but transitions (which need two frames).")
+def network(out, allow_crossings, measures, **inputs):
     """Exact contact loops of a contact network (faces of the planar contact graph)."""
+    from ._measures import network_measures, parse_measures
     from .network import find_loops
     from .network.summary import write_network_results
 
+    names = parse_measures(measures)
+    if measures.strip() == "all":  # one frame: every measure that one frame has
+        names = tuple(m for m in names if m != "transitions")
     net = _load_network(**inputs)
     loops = find_loops(net, allow_crossings=allow_crossings)
-    s = write_network_results(out, net, loops, allow_crossings=allow_crossings,
+    # every measure is computed before anything is written
+    summary_extra, write_extra = network_measures(net, names)
+    s = write_network_results(out, net, loops, measures=summary_extra,
+                              allow_crossings=allow_crossings,
                               **{k: (list(v) if isinstance(v, tuple) else v)
                                  for k, v in inputs.items() if v not in (None, False, ())})
+    for line in write_extra(out):
+        click.echo(line)
     eu = s["euler"]
     nf = s["number_fraction"]
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
@@ -255,17 +276,22 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               help="Most varimax sweeps (SPSS's default is 25).")
 @click.option("--tol", type=float, default=1e-5, show_default=True,
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
+@click.option("--columns", default=None, metavar="LIST",
+              help="Variables of the Pearson matrix, PCA and regression, comma separated "
+                   "(default: the eight indexes), e.g. omega_3,A_3,n_chains,"
+                   "rigid_particle_fraction.")
 def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components,
-              min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol):
+              min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol, columns):
     """Pearson matrix, PCA with varimax, component scores and regressions of TABLE.
 
     TABLE is a CSV with columns omega_3, omega_4, omega_5, omega_6+, A_3, A_4, A_5, A_6+
-    (fractions or percent) and any of axial_strain, volumetric_strain, q; other columns
-    are ignored. Nothing is written unless the whole analysis succeeds.
+    (fractions or percent), or the columns of --columns, and any of axial_strain,
+    volumetric_strain, q; other columns are ignored. Nothing is written unless the whole
+    analysis succeeds.
     """
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
-    data = read_index_table(table, method=method)
+    data = read_index_table(table, method=method, columns=columns)
     data = select_rows(data, min_axial_strain=min_axial_strain,
                        max_axial_strain=max_axial_strain)
     result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
@@ -276,7 +302,8 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
                    min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
                    components=components, min_eigenvalue=min_eigenvalue,
                    cumulative_pct=cumulative_pct, strain_percent=strain_percent,
-                   max_iter=max_iter, tol=tol)
+                   max_iter=max_iter, tol=tol,
+                   **({"columns": list(data.indexes.columns)} if columns else {}))
     p = result.pca
     click.echo(f"{data.n_rows} rows; {p.n_components} components ({p.rule}), "
                f"{p.cumulative_pct[p.n_components - 1]:.3f} % of the variance")
@@ -550,10 +577,11 @@ def export_cmd(sources, out, fmt):
               help="Rendering scale of the images.")
 @click.option("--line-width", type=float, default=2.0, show_default=True,
               help="Line width of the images in pixels.")
+@_measures_option
 @_jobs_options
 @_progress_option
 def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
-            jobs, dask_address, progress):
+            measures, jobs, dask_address, progress):
     """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv), or of every
     frame of --format FMT INPUT... (writes OUT/indexes.csv; then mesoloop report OUT).
 
@@ -568,7 +596,7 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
         table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
                                dask=dask_address, images=images, progress=progress,
                                px_per_diameter=px_per_diameter, line_width=line_width,
-                               **parse_options(fmt, format_options))
+                               measures=measures, **parse_options(fmt, format_options))
         click.echo(f"{table['snapshot'].nunique()} frames, methods "
                    f"{', '.join(dict.fromkeys(table['method']))}: wrote {out}/indexes.csv")
         return
@@ -581,7 +609,7 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
     run = inputs[0]
     table = analyse_run(run, images=images, px_per_diameter=px_per_diameter,
                         line_width=line_width, progress=progress, jobs=jobs,
-                        dask=dask_address)
+                        dask=dask_address, measures=measures)
     click.echo(f"{table['snapshot'].nunique()} snapshots, methods "
                f"{', '.join(dict.fromkeys(table['method']))}: wrote {run}/indexes.csv")
 
@@ -621,19 +649,25 @@ def report(run, method, max_axial_strain, components, no_stats):
               help="Indexes used by the statistics (default: image, else graph_junctions).")
 @click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
               help="Run directory (new or empty, or the run to resume).")
+@_measures_option
 @_jobs_options
 @_progress_option
 def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
-            start_from, max_steps, resume, images, method, out, jobs, dask_address, progress):
+            start_from, max_steps, resume, images, method, out, measures, jobs, dask_address,
+            progress):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
     from .pipeline import run_study
 
+    from ._measures import parse_measures
+
+    measures = parse_measures(measures)  # a bad name is refused before the simulation
     _under_mpi(ranks, engine, out, resume)
     config = _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain,
                          sets, start_from)
     res = run_study(config, out, resume=resume, images=images, method=method,
                     progress=progress, engine=engine, jobs=jobs, dask=dask_address,
-                    start_from=start_from, max_steps=max_steps, echo=click.echo)
+                    start_from=start_from, max_steps=max_steps, echo=click.echo,
+                    measures=measures)
     sim = res.simulation
     if sim.status == "interrupted":
         _interrupted(sim, f"mesoloop run --resume -o {out}")

@@ -64,7 +64,8 @@ _MACRO = rundir.MACRO_COLUMNS
 
 
 def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                     loops_dir=None, images_dir=None, scalars=()):
+                     loops_dir=None, images_dir=None, scalars=(), measures=(rundir.LOOPS,),
+                     friction=None):
     """Loops and indexes of one snapshot, by every method.
 
     Parameters
@@ -80,23 +81,32 @@ def analyse_snapshot(path, *, images=True, px_per_diameter=20.0, line_width=2.0,
     scalars : sequence of str
         Further scalars of the snapshot copied into its rows after the macro columns
         (e.g. ``step``, ``time`` for a series of the user's frames); NaN where absent.
+    measures : sequence of str
+        Measures of :data:`mesoloop.rundir.MEASURES` whose columns the rows get after the
+        indexes (``rigidity``, ``chains``; ``transitions`` needs the snapshot before and is
+        added by :func:`analyse_run`).
+    friction : float, optional
+        Coulomb coefficient of the contacts, for the rigidity's sliding test.
 
     Returns
     -------
     list of dict
         One row per method: ``snapshot, method`` and the snapshot's macro scalars, network
-        counts, ``n_loops, n_small, omega_3 .. omega_6+, A_3 .. A_6+``.
+        counts, ``n_loops, n_small, omega_3 .. omega_6+, A_3 .. A_6+``, then the columns
+        of the measures.
     """
     from .network import read_snapshot
 
     path = Path(path)
     return analyse_network(read_snapshot(path), path.stem, images=images,
                            px_per_diameter=px_per_diameter, line_width=line_width,
-                           loops_dir=loops_dir, images_dir=images_dir, scalars=scalars)
+                           loops_dir=loops_dir, images_dir=images_dir, scalars=scalars,
+                           measures=measures, friction=friction)
 
 
 def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                    loops_dir=None, images_dir=None, scalars=()):
+                    loops_dir=None, images_dir=None, scalars=(), measures=(rundir.LOOPS,),
+                    friction=None):
     """Loops and indexes of one network by every method (see :func:`analyse_snapshot`).
 
     ``stem`` names the rows (column ``snapshot``) and the files written; the macro and
@@ -119,11 +129,15 @@ def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=
                 n_rattlers=net.n_rattlers, coordination_number=net.coordination_number,
                 mechanical_coordination_number=net.mechanical_coordination_number,
                 euler_holds=eu["holds"])
+    from ._measures import snapshot_columns
+
+    extra = snapshot_columns(net, measures, friction)
     rows = []
     for method, sides in ((rundir.GRAPH, loops.sides),
                           (rundir.GRAPH_JUNCTIONS, loops.junction_sides)):
         rows.append({**base, "method": method, **index_columns(loop_indexes(sides,
-                                                                            loops.area))})
+                                                                            loops.area)),
+                     **extra})
     if loops_dir is not None:
         write_columns(Path(loops_dir) / f"{stem}_{rundir.GRAPH}.csv", loops.columns())
     if images:
@@ -144,7 +158,7 @@ def analyse_network(net, stem, *, images=True, px_per_diameter=20.0, line_width=
         area = t["area"].to_numpy(dtype=float)
         for method, col in ((rundir.IMAGE, "junction_sides"), (rundir.IMAGE_BENDS, "sides")):
             ix = loop_indexes(t[col].to_numpy(), area, include=keep)
-            rows.append({**base, "method": method, **index_columns(ix)})
+            rows.append({**base, "method": method, **index_columns(ix), **extra})
         if loops_dir is not None:
             write_csv(Path(loops_dir) / f"{stem}_{rundir.IMAGE}.csv", t)
     return rows
@@ -211,7 +225,9 @@ def _analyse_task(run, path, params):
                                 line_width=params["line_width"],
                                 loops_dir=run / rundir.LOOPS_DIR,
                                 images_dir=run / rundir.IMAGES_DIR if params["images"]
-                                else None, scalars=params.get("scalars", ()))
+                                else None, scalars=params.get("scalars", ()),
+                                measures=params.get("measures", (rundir.LOOPS,)),
+                                friction=params.get("friction"))
     except InputError as exc:
         return path.name, None, str(exc)
     write_json(rundir.rows_path(run, path.stem), {"parameters": params,
@@ -252,7 +268,8 @@ def _run_tasks(work, jobs, dask, progress):
 
 
 def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
-                progress=False, jobs=None, dask=None, scalars=(), provenance_extra=None):
+                progress=False, jobs=None, dask=None, scalars=(), provenance_extra=None,
+                measures=None):
     """Analyse every snapshot of a run and write ``RUN/indexes.csv``.
 
     Parameters
@@ -273,6 +290,11 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
         user's frames adds ``step`` and ``time``).
     provenance_extra : dict, optional
         More to record in ``indexes.json`` (what the snapshots were made from).
+    measures : str or sequence of str, optional
+        The measures of :data:`mesoloop.rundir.MEASURES` (default
+        :data:`mesoloop.rundir.DEFAULT_MEASURES`); each beside the loops adds its columns
+        of :data:`mesoloop.rundir.MEASURE_COLUMNS`. The rigidity's sliding test uses the
+        friction of the run's ``config.toml`` where it has one.
 
     Returns
     -------
@@ -291,10 +313,18 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
+    from ._measures import parse_measures, run_friction
+
+    measures = parse_measures(measures, "measures")
     params = {"images": bool(images), "px_per_diameter": float(px_per_diameter),
               "line_width": float(line_width)}
     if scalars:
         params["scalars"] = list(scalars)
+    if measures != (rundir.LOOPS,):
+        # only then: a run analysed for its loops alone keeps its files as they were
+        params["measures"] = list(measures)
+        if rundir.RIGIDITY in measures:
+            params["friction"] = run_friction(run)
     with rundir.RunLock(run, "analyse"):
         t_start = time.perf_counter()
         rundir.clean_parts(run)
@@ -313,6 +343,14 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
                              f"{'; ...' if len(names) > 3 else ''}); the others are analysed; "
                              "indexes.csv is written once every snapshot is", run)
         rows = [row for p in paths for row in work.results[p.name]]
+        if rundir.TRANSITIONS in measures:
+            from ._measures import transition_columns
+
+            strains = [work.results[p.name][0]["axial_strain"] for p in paths]
+            tr, pairs = transition_columns(run, paths, strains)
+            rows = [{**row, **tr[row["snapshot"]]} for row in rows]
+            write_csv(run / rundir.TRANSITIONS_FILE,
+                      pd.DataFrame(pairs, columns=list(rundir.TRANSITIONS_FILE_COLUMNS)))
         table = pd.DataFrame(rows)
         first = ["snapshot", "method", *_MACRO, *scalars]
         table = table[first + [c for c in table.columns if c not in first]]
@@ -325,7 +363,9 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
             "wall_time_s": round(time.perf_counter() - t_start, 3),
             "n_analysed": len(paths) - n_cached, "jobs": 0 if dask is not None else jobs,
             **provenance(run=str(run), images=images, px_per_diameter=px_per_diameter,
-                         line_width=line_width, **(provenance_extra or {}))})
+                         line_width=line_width, **({"measures": list(measures)}
+                                                   if "measures" in params else {}),
+                         **(provenance_extra or {}))})
     return table
 
 
@@ -392,7 +432,7 @@ class StudyResult:
 
 def run_study(config=None, run_dir=None, *, resume=False, images=True, method=None,
               progress=False, engine=None, jobs=None, dask=None, start_from=None,
-              max_steps=None, engine_options=None, echo=None):
+              max_steps=None, engine_options=None, echo=None, measures=None):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
 
     What ``mesoloop run`` does, stage by stage, on one run directory (held locked
@@ -422,6 +462,8 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
     engine_options : dict, optional
     echo : callable, optional
         Receives one line per finished stage.
+    measures : str or sequence of str, optional
+        The measures of the snapshots (:func:`analyse_run`).
 
     Returns
     -------
@@ -448,7 +490,8 @@ def run_study(config=None, run_dir=None, *, resume=False, images=True, method=No
         return out  # an MPI rank other than 0: rank 0 does the rest
     echo(f"simulation {sim.status}: {sim.steps} steps, {sim.wall_time:.1f} s")
     with rundir.RunLock(run, "run"):
-        out.indexes = analyse_run(run, images=images, progress=progress, jobs=jobs, dask=dask)
+        out.indexes = analyse_run(run, images=images, progress=progress, jobs=jobs, dask=dask,
+                                  measures=measures)
         echo(f"loops of {out.indexes['snapshot'].nunique()} snapshots: wrote "
              f"{run / rundir.INDEXES}")
         out.statistics = run_statistics(run, method=method)

@@ -16,6 +16,7 @@ its one reader (:func:`read_snapshot_arrays`). Nothing here imports a stage::
       loops/NNNNN_graph.csv, loops/NNNNN_image.csv   loop tables per snapshot and source
       indexes.csv           INDEXES           one row per snapshot and METHODS entry
       indexes.json          INDEXES_META      provenance of indexes.csv
+      transitions.csv       TRANSITIONS_FILE  loop transitions between consecutive snapshots
       stats/                STATS_DIR         pca.json, regression.json, tables as CSV
       report.html, figures/ REPORT, FIGURES_DIR
 
@@ -38,7 +39,10 @@ __all__ = [
     "REPORT", "FIGURES_DIR", "LOCK", "DEM_PHASES",
     "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
-    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS",
+    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS", "LOOPS", "RIGIDITY", "CHAINS",
+    "TRANSITIONS", "MEASURES", "DEFAULT_MEASURES", "RIGID_LOOP_COLUMNS", "RIGIDITY_COLUMNS",
+    "CHAIN_COLUMNS", "TRANSITION_COLUMNS", "MEASURE_COLUMNS", "TRANSITIONS_FILE",
+    "TRANSITION_MATRIX_COLUMNS", "TRANSITIONS_FILE_COLUMNS",
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
     "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "RunLock", "clean_parts",
     "check_new_run",
@@ -118,6 +122,41 @@ METHOD_DEFINITIONS = {
     IMAGE_BENDS: "loops recognised from the images, bends counted as corners",
 }
 METHODS = tuple(METHOD_DEFINITIONS)
+
+#: The measures of a snapshot (``analyse --measures``): the loop indexes (always), the
+#: rigid clusters, the force chains and the loop transitions from the snapshot before.
+LOOPS, RIGIDITY, CHAINS, TRANSITIONS = "loops", "rigidity", "chains", "transitions"
+MEASURES = (LOOPS, RIGIDITY, CHAINS, TRANSITIONS)
+#: What ``analyse`` and ``run`` compute unless told otherwise.
+DEFAULT_MEASURES = MEASURES
+#: The rigid skeleton's loop types as number fractions (its L3 .. L6+).
+RIGID_LOOP_COLUMNS = tuple(f"rigid_{c}" for c in NUMBER_COLUMNS)
+#: Columns of the ``rigidity`` measure (:mod:`mesoloop.rigidity`): clusters, the fractions
+#: of the counted contacts and particles in rigid clusters, the largest cluster's fraction
+#: of the particles, floppy modes per particle, the rigid skeleton's loop types.
+RIGIDITY_COLUMNS = ("rigid_clusters", "rigid_contact_fraction", "rigid_particle_fraction",
+                    "rigid_largest_fraction", "floppy_modes_per_particle") + RIGID_LOOP_COLUMNS
+#: Columns of the ``chains`` measure (:meth:`mesoloop.chains.ForceChains.summary`).
+CHAIN_COLUMNS = ("n_chains", "chain_particle_fraction", "chain_mean_particles",
+                 "chain_mean_length", "chain_stress_ratio", "chain_angle_to_axis")
+#: Columns of the ``transitions`` measure, on the row of the later snapshot of each pair
+#: (:meth:`mesoloop.transitions.LoopTransitions.summary`; NaN on the first snapshot).
+TRANSITION_COLUMNS = ("tr_kept", "tr_merged", "tr_split", "tr_rearranged", "tr_born",
+                      "tr_gone", "tr_kept_fraction", "tr_merge_rate", "tr_split_rate",
+                      "tr_rearrange_rate", "tr_birth_rate", "tr_death_rate",
+                      "tr_balance_holds")
+#: ``RUN/transitions.csv``: one row a pair of consecutive snapshots (``snapshot`` the later,
+#: its ``axial_strain`` and the ``strain_step`` from the one before), the transition matrix
+#: as ``L3>L4``-style counts (before > after) and the loops ``born_L3`` .. and ``gone_L3`` ..
+TRANSITIONS_FILE = "transitions.csv"
+TRANSITION_MATRIX_COLUMNS = tuple(f"{a}>{b}" for a in LOOP_TYPES for b in LOOP_TYPES)
+TRANSITIONS_FILE_COLUMNS = (("snapshot", "axial_strain", "strain_step")
+                            + TRANSITION_MATRIX_COLUMNS
+                            + tuple(f"born_{t}" for t in LOOP_TYPES)
+                            + tuple(f"gone_{t}" for t in LOOP_TYPES))
+#: The columns of each measure beside the loops.
+MEASURE_COLUMNS = {RIGIDITY: RIGIDITY_COLUMNS, CHAINS: CHAIN_COLUMNS,
+                   TRANSITIONS: TRANSITION_COLUMNS}
 
 
 # -- snapshots --------------------------------------------------------------------------

@@ -83,7 +83,8 @@ def _snapshot_arrays(net, macro_row):
 
 
 def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
-                   progress=False, *, px_per_diameter=20.0, line_width=2.0, **options):
+                   progress=False, *, px_per_diameter=20.0, line_width=2.0, measures=None,
+                   **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
 
     Parameters
@@ -107,6 +108,10 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         Progress bars on stderr.
     px_per_diameter, line_width : float
         Rendering scale and line width of the images.
+    measures : str or sequence of str, optional
+        The measures of each frame (see :func:`mesoloop.pipeline.analyse_run`). The
+        transitions follow the particles by their place in each frame (a snapshot keeps no
+        ids), so they need frames that list the same particles in one order.
     **options
         The format's reader options (e.g. ``layout=`` for LIGGGHTS).
 
@@ -124,8 +129,10 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         is named and ``indexes.csv`` is not written.
     """
     from ._parallel import default_jobs
+    from ._measures import parse_measures
     from .network.formats import iter_frames, list_frames
 
+    measures = parse_measures(measures, "measures")  # checked before anything is read
     out = Path(out)
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
@@ -172,7 +179,8 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         # the frames are now a run's snapshots: the run's own analysis does the rest
         return analyse_run(out, images=images, px_per_diameter=px_per_diameter,
                            line_width=line_width, progress=progress, jobs=jobs, dask=dask,
-                           scalars=("step", "time"), provenance_extra=dict(
+                           scalars=("step", "time"), measures=measures,
+                           provenance_extra=dict(
                                format=str(fmt), inputs=[str(p) for p in inputs],
                                macro=None if macro is None else str(macro),
                                options={k: str(v) for k, v in options.items()}))

@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .rundir import LOOP_TYPES
+from .rundir import LOOP_TYPES, TRANSITION_COLUMNS
 
 __all__ = ["LoopTransitions", "track_loops", "loop_lifetimes", "TRANSITION_COLUMNS",
            "EVENTS"]
@@ -68,12 +68,6 @@ __all__ = ["LoopTransitions", "track_loops", "loop_lifetimes", "TRANSITION_COLUM
 #: The kinds of event, in the order of :attr:`LoopTransitions.counts`.
 EVENTS = ("kept", "merged", "split", "rearranged", "born", "gone")
 
-#: Columns of ``indexes.csv`` from :meth:`LoopTransitions.summary` (the pair that ends at
-#: the row's snapshot; NaN on the first).
-TRANSITION_COLUMNS = ("tr_kept", "tr_merged", "tr_split", "tr_rearranged", "tr_born",
-                      "tr_gone", "tr_kept_fraction", "tr_merge_rate", "tr_split_rate",
-                      "tr_rearrange_rate", "tr_birth_rate", "tr_death_rate",
-                      "tr_balance_holds")
 
 
 @dataclass(frozen=True)

@@ -59,10 +59,16 @@ def network_summary(network, loops, **parameters):
     }
 
 
-def write_network_results(out, network, loops, **parameters):
-    """Write ``OUT/loops.csv`` and ``OUT/summary.json`` (atomically); return the summary."""
+def write_network_results(out, network, loops, measures=None, **parameters):
+    """Write ``OUT/loops.csv`` and ``OUT/summary.json`` (atomically); return the summary.
+
+    ``measures`` (a dict, optional) adds its keys to the summary (the measures beside the
+    loops: ``chains``, ``rigidity``, ``rigid_skeleton``).
+    """
     out = Path(out)
     summary = network_summary(network, loops, **parameters)
+    if measures:
+        summary.update(measures)
     write_columns(out / "loops.csv", loops.columns())
     write_json(out / "summary.json", summary)
     return summary

@@ -745,6 +745,10 @@ def write_report(run_dir, *, method=None, partial=False):
             page.figure("methods", figures.method_comparison(indexes),
                         f"{rundir.NUMBER_COLUMNS[0]} and {rundir.NUMBER_COLUMNS[-1]} by every "
                         "method and side definition.")
+    if sel is not None and len(sel):
+        from .measures import beside_the_loops
+
+        beside_the_loops(page, run, sel, history, page.table)
     if pca is not None:
         page.section("pca", "Principal components")
         page.figure("fig16", figures.pearson_heatmap(pca), "Figure 16: Pearson matrix.")

@@ -11,7 +11,7 @@ from ..errors import InputError
 from ..rundir import PCA_FILE, REGRESSION_FILE
 from .pca import MULTICOLLINEAR_R, PCAResult, PearsonResult, pca, pearson_matrix
 from .regression import regress
-from .table import INDEX_COLUMNS, STRAIN_COLUMNS, IndexTable
+from .table import STRAIN_COLUMNS, IndexTable
 
 __all__ = ["Analysis", "analyse_table", "write_analysis", "OUTPUT_FILES"]
 
@@ -171,7 +171,7 @@ def analyse_table(
     """
     if not np.isfinite(strain_scale) or strain_scale <= 0:
         raise InputError(f"strain_scale must be a positive number, not {strain_scale}")
-    x = table.indexes[list(INDEX_COLUMNS)]
+    x = table.indexes  # the eight indexes, or the columns chosen (read_index_table)
     pear = pearson_matrix(x, threshold=threshold, source=table.source)
     res = pca(
         x,

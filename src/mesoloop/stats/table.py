@@ -42,8 +42,9 @@ class IndexTable:
 
     Attributes
     ----------
-    indexes : pandas.DataFrame, shape (n, 8)
-        The columns of :data:`INDEX_COLUMNS`, as fractions (0 to 1), float64.
+    indexes : pandas.DataFrame, shape (n, p)
+        The variables: the columns of :data:`INDEX_COLUMNS` as fractions (0 to 1), or the
+        columns chosen (``columns=``), float64.
     macro : pandas.DataFrame, shape (n, k)
         The macro columns present (a subset of :data:`MACRO_COLUMNS`, in that order), as
         in the file, float64. ``k`` may be 0.
@@ -116,7 +117,7 @@ def _numeric_column(frame, name, source, file_rows):
     return col.astype("float64"), had_percent
 
 
-def index_table_from_frame(frame, source="<table>", method=None):
+def index_table_from_frame(frame, source="<table>", method=None, columns=None):
     """Validate a DataFrame of indexes and build an :class:`IndexTable`.
 
     Parameters
@@ -130,6 +131,11 @@ def index_table_from_frame(frame, source="<table>", method=None):
         Keep only rows whose ``method`` column equals this (e.g. ``"graph"``). Required
         when the table has a ``method`` column with more than one value, since rows from
         two recognition methods are not independent samples of one test.
+    columns : sequence of str, optional
+        The variables of the Pearson matrix and the PCA (default :data:`INDEX_COLUMNS`):
+        any numeric columns of the table, e.g. the measures beside the loops. The
+        fraction-or-percent reading applies to the columns of :data:`INDEX_COLUMNS`
+        among them; the others are taken as they are.
 
     Returns
     -------
@@ -151,7 +157,9 @@ def index_table_from_frame(frame, source="<table>", method=None):
     """
     frame = frame.copy()
     frame.columns = [str(c).strip() for c in frame.columns]
-    missing = [c for c in INDEX_COLUMNS if c not in frame.columns]
+    variables = tuple(INDEX_COLUMNS) if columns is None else _variables(columns, source)
+    indexes_in = tuple(c for c in variables if c in INDEX_COLUMNS)
+    missing = [c for c in variables if c not in frame.columns]
     if missing:
         raise InputError(
             f"required column(s) {', '.join(repr(c) for c in missing)} missing "
@@ -193,11 +201,23 @@ def index_table_from_frame(frame, source="<table>", method=None):
     if len(frame) == 0:
         raise InputError("has a header but no data rows", source=source)
 
+    if columns is not None:
+        # a measure that has no value on some rows (the transitions on the first
+        # snapshot) leaves those rows out, and the record says so
+        for name in (c for c in variables if c not in INDEX_COLUMNS):
+            values, _ = _numeric_column(frame, name, source, file_rows)
+            empty = values.isna().to_numpy()
+            if empty.any() and not empty.all():
+                notes.append(f"{int(empty.sum())} row(s) without a value of {name!r} left "
+                             "out")
+                frame = frame.loc[~empty].reset_index(drop=True)
+                file_rows = file_rows[~empty]
     cols = {}
     any_percent_sign = False
-    for name in INDEX_COLUMNS + tuple(c for c in MACRO_COLUMNS if c in frame.columns):
+    for name in variables + tuple(c for c in MACRO_COLUMNS if c in frame.columns
+                                  and c not in variables):
         values, had_percent = _numeric_column(frame, name, source, file_rows)
-        if name in INDEX_COLUMNS:
+        if name in indexes_in:
             any_percent_sign |= had_percent
         nan = np.flatnonzero(~np.isfinite(values.to_numpy()))
         if nan.size:
@@ -208,15 +228,16 @@ def index_table_from_frame(frame, source="<table>", method=None):
             )
         cols[name] = values.reset_index(drop=True)
 
-    idx = pd.DataFrame({c: cols[c] for c in INDEX_COLUMNS})
+    idx = pd.DataFrame({c: cols[c] for c in indexes_in})
     if (idx.to_numpy() < 0).any():
         r, c = np.argwhere(idx.to_numpy() < 0)[0]
         raise InputError(
-            f"column {INDEX_COLUMNS[c]!r} has a negative index {idx.iat[r, c]} in data row "
+            f"column {indexes_in[c]!r} has a negative index {idx.iat[r, c]} in data row "
             f"{file_rows[r]}",
             source=source,
         )
-    percent = any_percent_sign or float(idx.to_numpy().max()) > _FRACTION_MAX
+    percent = bool(indexes_in) and (any_percent_sign
+                                    or float(idx.to_numpy().max()) > _FRACTION_MAX)
     if percent:
         if float(idx.to_numpy().max()) > 100.0 + 1e-4:
             raise InputError(
@@ -224,6 +245,8 @@ def index_table_from_frame(frame, source="<table>", method=None):
             )
         idx = idx / 100.0
         notes.append("index values read as percentages and converted to fractions")
+    if columns is not None:
+        idx = pd.DataFrame({c: (idx[c] if c in indexes_in else cols[c]) for c in variables})
     macro = pd.DataFrame({c: cols[c] for c in MACRO_COLUMNS if c in cols})
     label_names = [c for c in ("snapshot", "method") if c in frame.columns]
     labels = frame[label_names].reset_index(drop=True)
@@ -241,7 +264,20 @@ def index_table_from_frame(frame, source="<table>", method=None):
     )
 
 
-def read_index_table(path, method=None):
+def _variables(columns, source):
+    """The chosen variables: names, each once, at least two."""
+    names = columns.split(",") if isinstance(columns, str) else list(columns)
+    names = [str(c).strip() for c in names if str(c).strip()]
+    dup = sorted({c for c in names if names.count(c) > 1})
+    if dup:
+        raise InputError(f"column {dup[0]!r} is named twice in --columns", source=source)
+    if len(names) < 2:
+        raise InputError("--columns needs at least two columns for a correlation",
+                         source=source)
+    return tuple(names)
+
+
+def read_index_table(path, method=None, columns=None):
     """Read a CSV table of meso-structural indexes.
 
     Parameters
@@ -252,6 +288,8 @@ def read_index_table(path, method=None):
         (ignored). The pipeline's ``indexes.csv`` is such a file.
     method : str, optional
         Keep only the rows of this recognition method (``method`` column).
+    columns : sequence of str or str, optional
+        The variables (default the eight indexes; see :func:`index_table_from_frame`).
 
     Returns
     -------
@@ -264,7 +302,7 @@ def read_index_table(path, method=None):
         :func:`index_table_from_frame`.
     """
     frame = _read_csv(path)
-    return index_table_from_frame(frame, source=str(path), method=method)
+    return index_table_from_frame(frame, source=str(path), method=method, columns=columns)
 
 
 def select_rows(table, min_axial_strain=None, max_axial_strain=None):
