@@ -68,8 +68,11 @@ def _rigidity_columns(net, friction):
     from .rigidity import rigid_clusters
 
     rc = rigid_clusters(net, friction=friction)
-    ix = loop_indexes(rc.skeleton_loops(net).sides, rc.skeleton_loops(net).area) \
-        if rc.n_clusters else None
+    if rc.n_clusters:
+        skeleton = rc.skeleton_loops(net)
+        ix = loop_indexes(skeleton.sides, skeleton.area)
+    else:
+        ix = None
     row = {"rigid_clusters": rc.n_clusters,
            "rigid_contact_fraction": rc.fraction_contacts,
            "rigid_particle_fraction": rc.fraction_particles,

@@ -66,8 +66,9 @@ def _measures_option(func):
     """``--measures``: which measures of each snapshot go into indexes.csv."""
     return click.option("--measures", default=None, metavar="LIST",
                         help="Measures of each snapshot, comma separated: loops, rigidity, "
-                             "chains, transitions, or all (the default; loops are always "
-                             "computed).")(func)
+                             "chains, transitions, or all (default: loops,chains,transitions; "
+                             "the rigidity costs about a third of the loops' time again). "
+                             "The loops are always computed.")(func)
 
 
 def _jobs_options(func):

@@ -128,8 +128,10 @@ METHODS = tuple(METHOD_DEFINITIONS)
 #: rigid clusters, the force chains and the loop transitions from the snapshot before.
 LOOPS, RIGIDITY, CHAINS, TRANSITIONS = "loops", "rigidity", "chains", "transitions"
 MEASURES = (LOOPS, RIGIDITY, CHAINS, TRANSITIONS)
-#: What ``analyse`` and ``run`` compute unless told otherwise.
-DEFAULT_MEASURES = MEASURES
+#: What ``analyse`` and ``run`` compute unless told otherwise: all but the rigidity, which
+#: costs about a third of the loops' own time again (the demo run, benchmarks/
+#: bench_measures.py), where the chains and transitions together cost under a fifth.
+DEFAULT_MEASURES = (LOOPS, CHAINS, TRANSITIONS)
 #: The rigid skeleton's loop types as number fractions (its L3 .. L6+).
 RIGID_LOOP_COLUMNS = tuple(f"rigid_{c}" for c in NUMBER_COLUMNS)
 #: Columns of the ``rigidity`` measure (:mod:`mesoloop.rigidity`): clusters, the fractions
