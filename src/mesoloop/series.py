@@ -26,6 +26,7 @@ import pandas as pd
 from . import rundir
 from ._io import write_csv
 from ._progress import progress_bar
+from .config import analysis_with
 from .errors import InputError
 
 __all__ = ["analyse_series", "read_macro_table"]
@@ -82,9 +83,9 @@ def _snapshot_arrays(net, macro_row):
     return arrays
 
 
-def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
-                   progress=False, *, px_per_diameter=20.0, line_width=2.0, measures=None,
-                   **options):
+def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=None,
+                   progress=False, *, analysis=None, px_per_diameter=None, line_width=None,
+                   measures=None, **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
 
     Parameters
@@ -102,14 +103,19 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         Processes on this machine (default: all cores this process may use).
     dask : str or distributed.Client, optional
         Send the frames to this ``dask.distributed`` scheduler instead.
-    images : bool
-        Also render each frame and recognise its loops from the image.
+    images : bool, optional
+        Replaces ``analysis.images``: also render each frame and recognise its loops from
+        the image.
     progress : bool
         Progress bars on stderr.
-    px_per_diameter, line_width : float
-        Rendering scale and line width of the images.
+    analysis : mesoloop.config.AnalysisConfig, optional
+        The parameters of the analysis (default: the defaults); recorded in
+        ``OUT/config.toml``.
+    px_per_diameter, line_width : float, optional
+        Replace ``analysis.px_per_diameter`` and ``analysis.line_width``: rendering scale
+        (pixels per mean diameter) and line width (pixels) of the images.
     measures : str or sequence of str, optional
-        The measures of each frame (see :func:`mesoloop.pipeline.analyse_run`). The
+        Replaces ``analysis.measures`` (see :func:`mesoloop.pipeline.analyse_run`). The
         transitions follow the particles by their place in each frame (a snapshot keeps no
         ids), so they need frames that list the same particles in one order.
     **options
@@ -128,12 +134,16 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         ``OUT`` that holds other files: nothing is written. A frame whose analysis fails
         is named and ``indexes.csv`` is not written.
     """
-    from ._parallel import default_jobs
     from ._measures import parse_measures
+    from ._parallel import default_jobs
     from .network.formats import iter_frames, list_frames
 
-    measures = parse_measures(measures, "measures")  # checked before anything is read
     out = Path(out)
+    # judged before anything is read or written
+    analysis = analysis_with(analysis, images=images, px_per_diameter=px_per_diameter,
+                             line_width=line_width,
+                             measures=None if measures is None else
+                             parse_measures(measures, "measures="))
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
@@ -177,10 +187,8 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         write_csv(out / rundir.SNAPSHOT_INDEX,
                   pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
         # the frames are now a run's snapshots: the run's own analysis does the rest
-        return analyse_run(out, images=images, px_per_diameter=px_per_diameter,
-                           line_width=line_width, progress=progress, jobs=jobs, dask=dask,
-                           scalars=("step", "time"), measures=measures,
-                           provenance_extra=dict(
+        return analyse_run(out, analysis=analysis, progress=progress, jobs=jobs, dask=dask,
+                           scalars=("step", "time"), provenance_extra=dict(
                                format=str(fmt), inputs=[str(p) for p in inputs],
                                macro=None if macro is None else str(macro),
                                options={k: str(v) for k, v in options.items()}))
