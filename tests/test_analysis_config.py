@@ -46,7 +46,7 @@ def test_analyse_set_px_per_diameter_changes_the_images_and_is_recorded(tmp_path
     res = _cli("analyse", run, "--no-progress", "-j", 1)
     assert res.exit_code == 0, res.output
     recorded = tomllib.loads((run / rundir.CONFIG).read_text())["analysis"]
-    assert recorded["px_per_diameter"] == 20.0 and recorded["measures"] == ["loops"]
+    assert recorded["px_per_diameter"] == 20.0 and recorded["measures"] == ["loops", "chains", "transitions"]
     shape20 = _size(run / "images" / "00000.png")
     rows20 = (run / "loops" / "00000_image.csv").read_text()
 
