@@ -60,7 +60,8 @@ def test_column_is_one_chain_of_its_length(walls):
     assert ch.angle_to_axis()[0] == pytest.approx(0.0)
     assert not ch.closed[0]
     s = ch.summary()
-    assert s["n_chains"] == 1 and s["chain_particle_fraction"] == pytest.approx(rows / (rows * cols))
+    assert s["n_chains"] == 1
+    assert s["chain_particle_fraction"] == pytest.approx(rows / (rows * cols))
     assert s["chain_stress_ratio"] > 1.0
 
 

@@ -110,3 +110,18 @@ def test_loops_alone_keep_the_loop_columns(measured, tmp_path):
             assert np.array_equal(a, b, equal_nan=True), col
         else:
             assert [str(x) for x in a] == [str(x) for x in b], col
+
+
+def test_chains_of_dem_snapshots_match_the_plain_reference(small_run):
+    # the plain-Python reference of tests/test_chains.py on the run's own snapshots (its
+    # stresses from the disk contacts alone, so the chains here too)
+    from tests.test_chains import _reference_chains
+
+    paths = sorted((small_run / rundir.SNAPSHOTS_DIR).glob("*.npz"))
+    for path in paths[::max(1, len(paths) // 3)]:
+        net = read_snapshot(path)
+        ch = force_chains(net, walls=False)
+        want, major = _reference_chains(net)
+        assert np.allclose(ch.major_stress, major, rtol=1e-9, atol=1e-9 * max(major))
+        assert {frozenset(p.tolist()) for p in ch.particles} == want
+        assert len(want) > 3
