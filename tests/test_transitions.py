@@ -113,8 +113,8 @@ def test_lifetimes():
     l1, _ = _loops(RHOMBUS, [[0, 1], [0, 2], [1, 2], [2, 3]])  # one L3 kept, one gone
     l2, _ = _loops(RHOMBUS, [[0, 1], [0, 2], [1, 3], [2, 3]])  # an L4 (the L3 opened)
     life = loop_lifetimes([l0, l1, l1, l2], strains=[0.0, 0.01, 0.02, 0.03])
-    assert sorted(life["snapshots"].tolist()) == [1, 1, 3]
-    long = life[life["snapshots"] == 3].iloc[0]
+    assert sorted(life["n_snapshots"].tolist()) == [1, 1, 3]
+    long = life[life["n_snapshots"] == 3].iloc[0]
     assert long["type"] == "L3" and long["strain_span"] == pytest.approx(0.02)
     assert bool(long["from_start"]) and not bool(long["to_end"])
     last = life[life["first"] == 3].iloc[0]

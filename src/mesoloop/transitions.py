@@ -391,7 +391,7 @@ def loop_lifetimes(series, strains=None, contacts=None):
     -------
     pandas.DataFrame
         One row a loop: ``type`` (of its side count at its first snapshot), ``first``,
-        ``last`` (snapshot numbers), ``snapshots`` (how many it lives in), ``strain_span``
+        ``last`` (snapshot numbers), ``n_snapshots`` (how many it lives in), ``strain_span``
         (strain from its first to its last snapshot), ``from_start`` (alive at the first
         snapshot, so its birth is unseen) and ``to_end`` (alive at the last).
     """
@@ -425,7 +425,7 @@ def loop_lifetimes(series, strains=None, contacts=None):
             rows[nxt[j]][2] = s
         track = nxt
     frame = pd.DataFrame(rows, columns=["type", "first", "last"])
-    frame["snapshots"] = frame["last"] - frame["first"] + 1
+    frame["n_snapshots"] = frame["last"] - frame["first"] + 1
     frame["strain_span"] = strains[frame["last"].to_numpy()] - strains[frame["first"].to_numpy()]
     frame["from_start"] = frame["first"] == 0
     frame["to_end"] = frame["last"] == len(series) - 1
