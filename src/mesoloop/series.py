@@ -83,6 +83,36 @@ def _snapshot_arrays(net, macro_row):
     return arrays
 
 
+def _macro_by_step(macro, frames):
+    """The user's macro table by step, every frame's step in it once."""
+    table = read_macro_table(macro)
+    steps = [f.step for f in frames]
+    dup = sorted({s for s in steps if steps.count(s) > 1})
+    if dup:
+        raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
+                         "inputs, so the macro table cannot be joined by step", macro)
+    missing = [s for s in steps if s not in table]
+    if missing:
+        more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
+        raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    return table
+
+
+def _write_snapshots(out, nets, table):
+    """The frames as a run's snapshots (``OUT/snapshots/``, with their index.csv)."""
+    index_rows = []
+    for k, net in enumerate(nets):
+        row = table[net.meta["step"]] if table is not None else {}
+        path = rundir.snapshot_path(out, k)
+        rundir.write_snapshot(path, _snapshot_arrays(net, row))
+        index_rows.append({"file": path.name, "step": net.meta["step"],
+                           "time": np.nan if net.meta.get("time") is None
+                           else net.meta["time"],
+                           **{c: row.get(c, np.nan) for c in _MACRO}})
+    write_csv(out / rundir.SNAPSHOT_INDEX,
+              pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+
+
 def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=None,
                    progress=False, *, analysis=None, px_per_diameter=None, line_width=None,
                    measures=None, **options):
@@ -150,17 +180,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=No
     frames = list_frames(fmt, inputs, **options)
     if not frames:
         raise InputError("hold no frame", " ".join(map(str, inputs)))
-    table = read_macro_table(macro) if macro is not None else None
-    if table is not None:
-        steps = [f.step for f in frames]
-        dup = sorted({s for s in steps if steps.count(s) > 1})
-        if dup:
-            raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
-                             "inputs, so the macro table cannot be joined by step", macro)
-        missing = [s for s in steps if s not in table]
-        if missing:
-            more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
-            raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    table = _macro_by_step(macro, frames) if macro is not None else None
     # every frame is read before anything is written, so that bad input leaves no files
     nets = []
     bar = progress_bar(total=len(frames), desc="frames", unit="frame", enabled=progress)
@@ -174,18 +194,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=No
     from .pipeline import analyse_run
 
     with rundir.RunLock(out, "analyse"):
-        paths, index_rows = [], []
-        for k, net in enumerate(nets):
-            row = table[net.meta["step"]] if table is not None else {}
-            path = rundir.snapshot_path(out, k)
-            rundir.write_snapshot(path, _snapshot_arrays(net, row))
-            paths.append(path)
-            index_rows.append({"file": path.name, "step": net.meta["step"],
-                               "time": np.nan if net.meta.get("time") is None
-                               else net.meta["time"],
-                               **{c: row.get(c, np.nan) for c in _MACRO}})
-        write_csv(out / rundir.SNAPSHOT_INDEX,
-                  pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+        _write_snapshots(out, nets, table)
         # the frames are now a run's snapshots: the run's own analysis does the rest
         return analyse_run(out, analysis=analysis, progress=progress, jobs=jobs, dask=dask,
                            scalars=("step", "time"), provenance_extra=dict(

@@ -166,10 +166,45 @@ def index_table_from_frame(frame, source="<table>", method=None, columns=None):
             f"(found: {', '.join(map(repr, frame.columns)) or 'no columns'})",
             source=source,
         )
+    file = str(source)
+    frame, file_rows, selection, source = _select_method(frame, method, source)
     notes = []
+    if columns is not None:
+        frame, file_rows = _drop_empty(frame, [c for c in variables if c not in INDEX_COLUMNS],
+                                       source, file_rows, notes)
+    if len(frame) == 0:
+        raise InputError("has a header but no data rows", source=source)
+    cols, any_percent_sign = _finite_columns(frame, source, file_rows, variables, indexes_in)
+    idx, percent, more = _as_fractions(pd.DataFrame({c: cols[c] for c in indexes_in}),
+                                       any_percent_sign, source, file_rows)
+    notes += more
+    if columns is not None:
+        idx = pd.DataFrame({c: (idx[c] if c in indexes_in else cols[c]) for c in variables})
+    macro = pd.DataFrame({c: cols[c] for c in MACRO_COLUMNS if c in cols})
+    label_names = [c for c in ("snapshot", "method") if c in frame.columns]
+    labels = frame[label_names].reset_index(drop=True)
+    if "axial_strain" in macro.columns:
+        labels = labels.assign(axial_strain=macro["axial_strain"].to_numpy())
+    return IndexTable(
+        indexes=idx,
+        macro=macro,
+        labels=labels,
+        source=str(source),
+        index_unit="percent" if percent else "fraction",
+        notes=tuple(notes),
+        file=file,
+        selection=selection,
+    )
+
+
+def _select_method(frame, method, source):
+    """The rows of one loop method: ``(frame, file_rows, selection, source)``.
+
+    ``file_rows`` are the kept rows' data-row numbers in the file, so that a message names
+    the row the user can find; ``source`` then describes the selection too.
+    """
     file = str(source)
     selection = ()
-    # data-row numbers in the file, so that a message names the row the user can find
     file_rows = np.arange(1, len(frame) + 1)
     if "method" in frame.columns:
         methods = frame["method"].astype("string").str.strip()
@@ -198,24 +233,29 @@ def index_table_from_frame(frame, source="<table>", method=None, columns=None):
             f"has no 'method' column, so rows of method {method!r} cannot be chosen",
             source=source,
         )
-    if len(frame) == 0:
-        raise InputError("has a header but no data rows", source=source)
+    return frame, file_rows, selection, source
 
-    if columns is not None:
-        # a measure that has no value on some rows (the transitions on the first
-        # snapshot) leaves those rows out, and the record says so
-        for name in (c for c in variables if c not in INDEX_COLUMNS):
-            values, _ = _numeric_column(frame, name, source, file_rows)
-            empty = values.isna().to_numpy()
-            if empty.any() and not empty.all():
-                notes.append(f"{int(empty.sum())} row(s) without a value of {name!r} left "
-                             "out")
-                frame = frame.loc[~empty].reset_index(drop=True)
-                file_rows = file_rows[~empty]
+def _drop_empty(frame, names, source, file_rows, notes):
+    """Leave out the rows where one of the chosen measure columns ``names`` has no value
+    (the transitions on the first snapshot), saying so in ``notes``."""
+    for name in names:
+        values, _ = _numeric_column(frame, name, source, file_rows)
+        empty = values.isna().to_numpy()
+        if empty.any() and not empty.all():
+            notes.append(f"{int(empty.sum())} row(s) without a value of {name!r} left out")
+            frame = frame.loc[~empty].reset_index(drop=True)
+            file_rows = file_rows[~empty]
+    return frame, file_rows
+
+
+def _finite_columns(frame, source, file_rows, variables=INDEX_COLUMNS,
+                    indexes_in=INDEX_COLUMNS):
+    """The variables (the index columns unless chosen) and the macro columns as finite
+    numbers, and whether an index value was written with a ``%`` sign."""
     cols = {}
     any_percent_sign = False
-    for name in variables + tuple(c for c in MACRO_COLUMNS if c in frame.columns
-                                  and c not in variables):
+    for name in tuple(variables) + tuple(c for c in MACRO_COLUMNS if c in frame.columns
+                                         and c not in variables):
         values, had_percent = _numeric_column(frame, name, source, file_rows)
         if name in indexes_in:
             any_percent_sign |= had_percent
@@ -227,41 +267,29 @@ def index_table_from_frame(frame, source="<table>", method=None, columns=None):
                 source=source,
             )
         cols[name] = values.reset_index(drop=True)
+    return cols, any_percent_sign
 
-    idx = pd.DataFrame({c: cols[c] for c in indexes_in})
+
+def _as_fractions(idx, percent_sign, source, file_rows):
+    """``(indexes as fractions, whether they were percentages, notes)``; see the Notes of
+    :func:`index_table_from_frame`."""
+    if idx.shape[1] == 0:
+        return idx, False, []  # no index among the chosen columns
     if (idx.to_numpy() < 0).any():
         r, c = np.argwhere(idx.to_numpy() < 0)[0]
         raise InputError(
-            f"column {indexes_in[c]!r} has a negative index {idx.iat[r, c]} in data row "
+            f"column {idx.columns[c]!r} has a negative index {idx.iat[r, c]} in data row "
             f"{file_rows[r]}",
             source=source,
         )
-    percent = bool(indexes_in) and (any_percent_sign
-                                    or float(idx.to_numpy().max()) > _FRACTION_MAX)
-    if percent:
-        if float(idx.to_numpy().max()) > 100.0 + 1e-4:
-            raise InputError(
-                f"an index value is above 100 % ({idx.to_numpy().max():g})", source=source
-            )
-        idx = idx / 100.0
-        notes.append("index values read as percentages and converted to fractions")
-    if columns is not None:
-        idx = pd.DataFrame({c: (idx[c] if c in indexes_in else cols[c]) for c in variables})
-    macro = pd.DataFrame({c: cols[c] for c in MACRO_COLUMNS if c in cols})
-    label_names = [c for c in ("snapshot", "method") if c in frame.columns]
-    labels = frame[label_names].reset_index(drop=True)
-    if "axial_strain" in macro.columns:
-        labels = labels.assign(axial_strain=macro["axial_strain"].to_numpy())
-    return IndexTable(
-        indexes=idx,
-        macro=macro,
-        labels=labels,
-        source=str(source),
-        index_unit="percent" if percent else "fraction",
-        notes=tuple(notes),
-        file=file,
-        selection=selection,
-    )
+    percent = percent_sign or float(idx.to_numpy().max()) > _FRACTION_MAX
+    if not percent:
+        return idx, False, []
+    if float(idx.to_numpy().max()) > 100.0 + 1e-4:
+        raise InputError(
+            f"an index value is above 100 % ({idx.to_numpy().max():g})", source=source
+        )
+    return idx / 100.0, True, ["index values read as percentages and converted to fractions"]
 
 
 def _variables(columns, source):
