@@ -267,8 +267,6 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     ``min_particles`` particles whose contacts leave it no internal floppy mode; each
     contact between two of its particles belongs to it.
     """
-    from . import _rigidity_kernels as K
-
     n, m = network.n_particles, network.n_contacts
     src = network.source
     if rattlers not in ("keep", "remove"):
@@ -292,11 +290,10 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
         kept = network.backbone_contacts
     constraints = np.where(kept, np.where(slide, 1, 2) if frictional else 1, 0)
 
-    # edges of the game: one per constraint; the wall body (if any) is vertex n
+    # edges of the game: one per constraint; the walls' vertices (if any) come after n
     contact_of_edge = np.repeat(np.arange(m), constraints)
     eu = network.contacts[contact_of_edge, 0]
     ev = network.contacts[contact_of_edge, 1]
-    n_wall_edges = 0
     n_vertices = n
     constraint_edge = np.ones(len(eu), dtype=bool)  # edges that are constraints of the data
     if walls == "fixed":
