@@ -2,40 +2,45 @@
 
     python benchmarks/bench_rigidity.py [--sizes 10000 100000] [--reference 300 600]
 
-The networks are ``mesoloop.testing.synthetic_network`` (a jittered triangular lattice's
-Delaunay triangulation with contacts removed: Z near 4.5, loops of every type), with the
-particles in random order (as a simulation's ids lie in space) and 10 % of the contacts
-sliding (particles the triangulation left without contacts are dropped). For each size
-and game (frictional (3, 3), frictionless (2, 3)) it times ``rigid_clusters`` (pebble
-game, cluster decomposition, spanning, result object) after a warm-up call that compiles
-or loads the kernels, best of 3 (one run above 20,000 disks). The slow reference, the rank of
-the dense rigidity matrix by numpy's SVD (the one the tests use), runs on the smaller sizes
-in the same run, and the ratio reference / pebble game is printed with its floppy modes.
+The networks are the Delaunay triangulation of a jittered triangular lattice (spacing 1,
+radii 0.5) with a quarter of its contacts removed at random (Z near 4.5), with the particles
+in random order (as a simulation's ids lie in space) and 10 % of the contacts sliding. For
+each size and game (frictional (3, 3), frictionless (2, 3)) it times ``rigid_clusters``
+(pebble game, cluster decomposition, spanning, result object) after a warm-up call that
+compiles or loads the kernels, best of 3 (one run above 20,000 disks). The slow reference,
+the rank of the dense rigidity matrix by numpy's SVD (the one the tests use), runs on the
+smaller sizes in the same run, and the ratio reference / pebble game is printed with its
+floppy modes.
 """
 
 import argparse
 import time
 
 import numpy as np
+from scipy.spatial import Delaunay
 
 from mesoloop.network import ContactNetwork
 from mesoloop.rigidity import rigid_clusters
-from mesoloop.testing import synthetic_network
 
 
 def network(n_disks, seed=1):
-    side = int(np.ceil(np.sqrt(n_disks)))
-    net = synthetic_network(side, side, merge=0.25, seed=seed)
     rng = np.random.default_rng(seed)
-    # particles without contacts (left by the triangulation's filter) are dropped
-    perm = rng.permutation(np.flatnonzero(net.degree > 0))
-    inv = np.full(net.n_particles, -1)
-    inv[perm] = np.arange(len(perm))
-    contacts = inv[net.contacts]
-    contacts = contacts[rng.permutation(len(contacts))]
-    shuffled = ContactNetwork(net.positions[perm], net.radii[perm], contacts)
+    cols = int(np.ceil(np.sqrt(n_disks)))
+    jj, ii = np.divmod(np.arange(n_disks), cols)
+    xy = np.column_stack([ii + 0.5 * (jj % 2), jj * np.sqrt(3) / 2])
+    xy += rng.uniform(-0.2, 0.2, xy.shape)
+    tri = Delaunay(xy).simplices
+    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]],
+                                              tri[:, [2, 0]]]), axis=1), axis=0)
+    # the hull's long slivers are not contacts; a quarter of the others opens at random
+    d = xy[edges[:, 1]] - xy[edges[:, 0]]
+    edges = edges[(np.hypot(d[:, 0], d[:, 1]) < 1.5) & (rng.uniform(size=len(edges)) > 0.25)]
+    perm = rng.permutation(n_disks)  # particle order unrelated to space
+    inv = np.argsort(perm)
+    contacts = inv[edges][rng.permutation(len(edges))]
+    net = ContactNetwork(xy[perm], np.full(n_disks, 0.5), contacts)
     sliding = rng.uniform(size=len(contacts)) < 0.1
-    return shuffled, sliding
+    return net, sliding
 
 
 def dense_reference(net, sliding, frictional, seed=0):
@@ -83,7 +88,7 @@ def best(fn, repeat):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
-    ap.add_argument("--reference", type=int, nargs="+", default=[300, 600])
+    ap.add_argument("--reference", type=int, nargs="*", default=[300, 600])
     args = ap.parse_args()
     warm, s = network(200)
     for fr in (True, False):
