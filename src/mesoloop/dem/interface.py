@@ -31,7 +31,8 @@ from ..config import SECTIONS, check_value
 from ..errors import BlowUpError, InputError
 from ..network.core import rattler_mask
 
-__all__ = ["Engine", "EngineParameters", "Measurement", "BlowUpError", "WALL_NAMES"]
+__all__ = ["Engine", "EngineParameters", "Measurement", "BlowUpError", "WALL_NAMES",
+           "wall_settings"]
 
 WALL_NAMES = ("left", "right", "bottom", "top")
 
@@ -276,6 +277,15 @@ wall_shear_force, wall_force
 
 def wall_settings(modes, targets, integral_steps=None):
     """The arguments of :meth:`Engine.set_walls` as arrays, or one InputError.
+
+    Parameters
+    ----------
+    modes : sequence of 4 str
+        ``"velocity"`` or ``"servo"``, walls left, right, bottom, top.
+    targets : sequence of 4 float
+        m/s along the coordinate (velocity) or Pa (servo).
+    integral_steps : sequence of 4 float, optional
+        Integral time of each servo wall's PI law, in steps, not negative (default 0).
 
     Returns
     -------
