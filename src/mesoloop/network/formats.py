@@ -20,7 +20,8 @@ format                  inputs                                     frames
                         ``compute pair/gran/local``
 ``mercurydpm``          ``.data``, ``.fstat``                      every ``.fstat`` frame
 ``pegs``                ``particle_positions.txt``,                every ``frame`` value
-                        ``Adjacency_list.txt`` (or their folder)
+                        ``Adjacency_list.txt`` (or their folder);
+                        or ``*_contacts.mat`` of ``contactDetect``  one per file
 ``yade``                ``yade_particles.csv``, ``yade_contacts.csv``  every ``iter`` value
                         (or their folder; docs/yade_export.py)
 ``rigidlibrary``        a RigidLibrary data folder                 every ``PosVel*.dat`` of
@@ -70,6 +71,7 @@ __all__ = [
     "read_frame",
     "read_lammps_dump",
     "read_network",
+    "read_pegs_contacts",
     "read_rigidlibrary",
     "read_snapshot",
 ]
@@ -217,10 +219,16 @@ def _inputs(form, inputs):
         names = (("particle_positions.txt", "Adjacency_list.txt") if form.name == "pegs"
                  else ("yade_particles.csv", "yade_contacts.csv"))
         inputs = [str(Path(inputs[0]) / n) for n in names]
+    if form.name == "pegs" and len(inputs) == 1 and _is_mat(inputs[0]):
+        return inputs  # contactDetect's *_contacts.mat files: one frame per file
     if len(inputs) != len(form.inputs):
         raise InputError(f"format {form.name!r} takes {len(form.inputs)} input(s) "
                          f"({'; '.join(form.inputs)}), got {len(inputs)}", "inputs=")
     return inputs
+
+
+def _is_mat(pattern):
+    return str(pattern).lower().endswith(".mat")
 
 
 def _options(form, options):
@@ -1276,6 +1284,91 @@ def _indexed_read(fmt, fr, options):
     return _finish(net, n_wall, n_merged)
 
 
+def read_pegs_contacts(path, *, scale=1.0):
+    """Read a PeGS2 ``*_contacts.mat`` file (one frame) as a contact network.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    scale : float
+        Length per pixel of the result (default 1: pixels).
+
+    PeGS2's ``contactDetect`` saves a MATLAB 5 file holding ``particle``, a 1 x N struct
+    array with (among others) the fields ``id``, ``x``, ``y`` (centre, image pixels, rows
+    growing downwards), ``r`` (radius, pixels) and ``neighbours`` (the ids of the
+    particles it touches; -1 is a wall). Every contact between two particles is listed by
+    both; walls are counted and left out.
+
+    Returns
+    -------
+    ContactNetwork
+        Positions ``(x, -y) * scale`` (x right, y up: the mirror image of the photograph's
+        rows, as the ``pegs`` tables are read), radii ``r * scale``;
+        ``n_wall_contacts`` counts the contacts to walls.
+
+    Raises
+    ------
+    InputError
+        Not a MATLAB file, no ``particle`` struct with ``id, x, y, r, neighbours``, a
+        neighbour that is not a particle, or a contact listed by one side only.
+    """
+    from scipy.io import loadmat
+
+    path = Path(path)
+    scale = float(scale)
+    if not np.isfinite(scale) or scale <= 0:
+        raise InputError(f"scale must be a positive length per pixel, got {scale}", "scale")
+    if not path.is_file():
+        raise InputError("no such file", path)
+    try:
+        mat = loadmat(str(path), squeeze_me=True, struct_as_record=False)
+    except (ValueError, TypeError, OSError, NotImplementedError) as exc:
+        raise InputError(f"not a MATLAB file that can be read ({exc})", path) from None
+    parts = np.atleast_1d(mat.get("particle", np.array([])))
+    need = ("id", "x", "y", "r", "neighbours")
+    if parts.size == 0 or not all(hasattr(parts[0], f) for f in need):
+        raise InputError("holds no 'particle' struct with fields id, x, y, r, neighbours "
+                         "(a PeGS2 contactDetect file)", path)
+    try:
+        pid = np.array([int(p.id) for p in parts], np.int64)
+        xy = np.array([(float(p.x), float(p.y)) for p in parts], np.float64)
+        rad = np.array([float(p.r) for p in parts], np.float64)
+        nb = [np.atleast_1d(np.asarray(p.neighbours, dtype=np.float64)) for p in parts]
+    except (TypeError, ValueError):
+        raise InputError("a particle's id, x, y, r or neighbours is not a number", path) \
+            from None
+    if not (np.all(np.isfinite(xy)) and np.all(rad > 0)):
+        k = int(np.flatnonzero(~(np.isfinite(xy).all(axis=1) & (rad > 0)))[0])
+        raise InputError(f"particle id {pid[k]} has a centre or radius that is not a "
+                         "positive finite number", path)
+    ci = np.concatenate([np.full(len(n), i, np.int64) for i, n in zip(pid, nb)])
+    cj = np.concatenate(nb).astype(np.int64) if len(ci) else np.zeros(0, np.int64)
+    pairs, _, n_wall, n_merged = _merge_contacts(ci, cj, pid, path, path)
+    # every contact between particles is listed by both: one listed once is a broken file
+    listed = {(a, b) for a, b in zip(ci.tolist(), cj.tolist()) if b >= 0}
+    one_sided = [(a, b) for a, b in listed if (b, a) not in listed]
+    if one_sided:
+        a, b = one_sided[0]
+        raise InputError(f"particle {a} lists {b} as a neighbour but {b} does not list {a}",
+                         path)
+    pos = np.column_stack([xy[:, 0], -xy[:, 1]]) * scale
+    net = ContactNetwork(pos, rad * scale, pairs, ids=pid, source=str(path))
+    return _finish(net, n_wall, n_merged)
+
+
+def _pegs_frames(inputs, options):
+    if len(inputs) == 1 and _is_mat(inputs[0]):
+        files = _expand(inputs[0])
+        return [Frame(_name_step(f, k), None, k, ((f, 0),)) for k, f in enumerate(files)]
+    return _indexed_frames("pegs", inputs)
+
+
+def _pegs_read(fr, options):
+    if len(fr.files) == 1:
+        return read_pegs_contacts(fr.files[0][0], scale=options.get("scale", 1.0))
+    return _indexed_read("pegs", fr, options)
+
+
 # -- RigidLibrary -------------------------------------------------------------------------
 
 def _parameters_dat(path):
@@ -1314,7 +1407,7 @@ def _read_datasim(ppath, cpath):
     pf = read_table(ppath, what="RigidLibrary positions file", header=False, sep=None,
                     numeric=(0, 1), integer=(6,))
     cf = read_table(cpath, what="RigidLibrary contacts file", header=False, sep=None,
-                    integer=(0, 1), numeric=(2, 3, 5, 6))
+                    integer=(0, 1), numeric=(2, 3, 4, 5, 6))
     if pf.shape[1] < 2:
         raise InputError("needs at least columns x, y", ppath)
     if cf.shape[1] < 6:
@@ -1327,8 +1420,9 @@ def _read_datasim(ppath, cpath):
     nrm = cf[[2, 3]].to_numpy(dtype=np.float64)
     fn = cf[5].to_numpy(dtype=np.float64)
     ft = cf[6].to_numpy(dtype=np.float64) if cf.shape[1] > 6 else np.zeros(len(cf))
-    pairs, (nx, ny, fn, ft), n_wall, n_merged = _merge_contacts(
-        ci, cj, pid, ppath, cpath, [nrm[:, 0], nrm[:, 1], fn, ft])
+    slide = cf[4].to_numpy(dtype=np.float64)
+    pairs, (nx, ny, fn, ft, slide), n_wall, n_merged = _merge_contacts(
+        ci, cj, pid, ppath, cpath, [nrm[:, 0], nrm[:, 1], fn, ft, slide])
     nrm = np.column_stack([nx, ny])
     if not parf.is_file():
         raise InputError("Parameters_final.dat with boxVec1x and boxVec2y is needed for the "
@@ -1344,6 +1438,8 @@ def _read_datasim(ppath, cpath):
                                key_float(params, "radius", parf, default=1.0, positive=True))
     net = ContactNetwork(pos, rad, pairs, ids=pid, normal_force=fn, shear_force=ft,
                          cell=cell, shear_shift=shift, normals=nrm, source=str(ppath))
+    # the file's own sliding flag (at the Coulomb limit), which rigid_clusters uses
+    net.meta = {"sliding": slide != 0}
     return _finish(net, n_wall, n_merged)
 
 
@@ -1522,9 +1618,9 @@ FORMATS = _register(
            "MercuryDPM .data (positions) + .fstat (contacts), frames matched by time",
            _mercury_frames, _mercury_read),
     Format("pegs", ("PeGS2 particle_positions.txt", "PeGS2 Adjacency_list.txt"), ("scale",),
-           "PeGS2 / RigidLibrary step-indexed positions and adjacency lists",
-           lambda inputs, options: _indexed_frames("pegs", inputs),
-           lambda fr, options: _indexed_read("pegs", fr, options)),
+           "PeGS2 / RigidLibrary step-indexed positions and adjacency lists, or PeGS2 "
+           "contactDetect *_contacts.mat files (one input, one frame per file)",
+           _pegs_frames, _pegs_read),
     Format("yade", ("yade_particles.csv (iter,id,x,y,radius)",
                     "yade_contacts.csv (iter,id1,id2,fn,fs)"), (),
            "what docs/yade_export.py writes from a YADE simulation",
