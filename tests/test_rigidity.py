@@ -203,6 +203,41 @@ def test_disk_geometry_is_not_generic():
     assert nullity(generic, 12) == 3
 
 
+@pytest.mark.parametrize("seed", range(12))
+def test_bar_joint_bodies_match_the_plain_game_on_larger_networks(seed):
+    """The (2, 3) game with rigid bodies gives the plain game's clusters, exactly.
+
+    Triangulations of 400 random points with 55 to 90 % of their edges kept run from floppy
+    to rigid through the percolation of rigidity (Z from 3.3 to 5.4), where bodies form,
+    grow, pin joints and meet at hinges: more than the tiny networks above can show.
+    """
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0, 20, (400, 2))
+    tri = Delaunay(xy).simplices
+    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]],
+                                              tri[:, [2, 0]]]), axis=1), axis=0)
+    edges = edges[rng.uniform(size=len(edges)) < 0.55 + 0.35 * seed / 11]
+    net = ContactNetwork(xy, np.full(400, 0.1), edges)
+    rc = rigid_clusters(net, frictional=False)
+    eu, ev = (np.ascontiguousarray(edges[:, c], dtype=np.int64) for c in (0, 1))
+    out, independent, _ = K.pebble_game(400, 2, 3, eu, ev, np.ones(len(eu), bool))
+    assert rc.n_independent == independent.sum()
+    ends = np.concatenate([eu, ev])
+    order = np.argsort(ends, kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=400))])
+    label = K.rigid_clusters(400, 2, 3, eu, ev, out, start,
+                             np.concatenate([np.arange(len(eu))] * 2)[order], False)[0]
+    expected = set()
+    for c in np.unique(label[label >= 0]):
+        members = np.flatnonzero(label == c)
+        if len(np.unique(edges[members])) >= 3:
+            expected.add(frozenset(members.tolist()))
+    found = {frozenset(rc.contacts_of(c).tolist()) for c in range(rc.n_clusters)}
+    assert found == expected
+
+
 # -- lattices and built cases ---------------------------------------------------------------
 
 def test_triangular_lattice_is_one_rigid_cluster():
