@@ -389,9 +389,9 @@ class DEMConfig:
     records: RecordsConfig = field(default_factory=RecordsConfig)
 
 
-#: The measures of a network that ``analysis.measures`` may name. A new measure is one more
-#: name here (and its code in the pipeline).
-MEASURES = ("loops",)
+#: The measures of a network that ``analysis.measures`` may name (their names and columns
+#: are the run directory's: :data:`mesoloop.rundir.MEASURES`).
+MEASURES = rundir.MEASURES
 
 #: The name of the analysis' table in a TOML file (``[analysis]``) and of its section in
 #: ``--set analysis.KEY=VALUE``.
@@ -410,9 +410,11 @@ class AnalysisConfig:
     parameter's default (``AnalysisConfig.px_per_diameter`` is 20.0).
     """
 
-    measures: tuple = param(("loops",), "The measures of each snapshot written to "
-                            "indexes.csv, 'loops' among them (the loop indexes by every "
-                            "method).", choices=MEASURES, stage="analyse")
+    measures: tuple = param(rundir.DEFAULT_MEASURES, "The measures of each snapshot "
+                            "written to indexes.csv, 'loops' among them (the loop indexes "
+                            "by every method); 'rigidity' is left out by default for its "
+                            "cost, a third of the loops' time again (docs/measures.md).",
+                            choices=MEASURES, stage="analyse")
     images: bool = param(True, "Also render each snapshot's contact network and recognise "
                          "its loops from the image (the methods image and image_bends).",
                          stage="analyse")

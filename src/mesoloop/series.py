@@ -115,7 +115,7 @@ def _write_snapshots(out, nets, table):
 
 def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=None,
                    progress=False, *, analysis=None, px_per_diameter=None, line_width=None,
-                   **options):
+                   measures=None, **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
 
     Parameters
@@ -144,6 +144,10 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=No
     px_per_diameter, line_width : float, optional
         Replace ``analysis.px_per_diameter`` and ``analysis.line_width``: rendering scale
         (pixels per mean diameter) and line width (pixels) of the images.
+    measures : str or sequence of str, optional
+        Replaces ``analysis.measures`` (see :func:`mesoloop.pipeline.analyse_run`). The
+        transitions follow the particles by their place in each frame (a snapshot keeps no
+        ids), so they need frames that list the same particles in one order.
     **options
         The format's reader options (e.g. ``layout=`` for LIGGGHTS).
 
@@ -160,13 +164,16 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=No
         ``OUT`` that holds other files: nothing is written. A frame whose analysis fails
         is named and ``indexes.csv`` is not written.
     """
+    from ._measures import parse_measures
     from ._parallel import default_jobs
     from .network.formats import iter_frames, list_frames
 
     out = Path(out)
     # judged before anything is read or written
     analysis = analysis_with(analysis, images=images, px_per_diameter=px_per_diameter,
-                             line_width=line_width)
+                             line_width=line_width,
+                             measures=None if measures is None else
+                             parse_measures(measures, "measures="))
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")

@@ -72,7 +72,7 @@ def network_summary(network, loops, **parameters):
     }
 
 
-def write_network_results(out, network, loops, **parameters):
+def write_network_results(out, network, loops, measures=None, **parameters):
     """Write ``OUT/loops.csv`` and ``OUT/summary.json`` (atomically).
 
     Parameters
@@ -82,6 +82,9 @@ def write_network_results(out, network, loops, **parameters):
     network : ContactNetwork
     loops : Loops
         Its loops (one row each in ``loops.csv``, :meth:`Loops.columns`).
+    measures : dict, optional
+        Adds its keys to the summary (the measures beside the loops: ``chains``,
+        ``rigidity``, ``rigid_skeleton``).
     **parameters
         Recorded in the summary's provenance.
 
@@ -92,6 +95,8 @@ def write_network_results(out, network, loops, **parameters):
     """
     out = Path(out)
     summary = network_summary(network, loops, **parameters)
+    if measures:
+        summary.update(measures)
     write_columns(out / "loops.csv", loops.columns())
     write_json(out / "summary.json", summary)
     return summary
