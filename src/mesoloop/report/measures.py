@@ -33,7 +33,19 @@ _PANELS = (
 
 
 def measure_curves(sel):
-    """Each measure against axial strain (one panel a group of :data:`_PANELS` present)."""
+    """Each measure against axial strain (one panel a group of :data:`_PANELS` present).
+
+    Parameters
+    ----------
+    sel : pandas.DataFrame
+        Rows of one method of ``indexes.csv``: ``axial_strain`` (a fraction, drawn in
+        percent) and the measures' columns it has.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot; the report saves it as PNG.
+    """
     panels = [p for p in _PANELS if any(c in sel for c in p[1])]
     fig = Figure(figsize=(11, 2.6 * ((len(panels) + 1) // 2)), layout="constrained")
     axes = np.atleast_1d(fig.subplots((len(panels) + 1) // 2, 2)).ravel()
@@ -60,6 +72,11 @@ def measures_snapshot(arrays, chains, clusters, title):
     chains : mesoloop.chains.ForceChains or None
     clusters : mesoloop.rigidity.RigidClusters or None
     title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not attached to pyplot; the report saves it as PNG.
     """
     from matplotlib.collections import LineCollection
 
