@@ -191,7 +191,9 @@ def bench_processes(image, repeat, peer_python=None):
     res = {}
     for key in cmds:
         peak, empty = measured[key]
-        res[key] = {"wall": min(wall[key]), "cpu": min(cpu[key]), "rss_mb": peak / 2**20,
+        res[key] = {"wall": min(wall[key]), "cpu": min(cpu[key]),
+                    "wall_median": float(np.median(wall[key])),
+                    "cpu_median": float(np.median(cpu[key])), "rss_mb": peak / 2**20,
                     "empty_mb": empty / 2**20, "bytes_per_px": (peak - empty) / npx}
     label = {"mesoloop": "mesoloop image (this code)", "peer": f"mesoloop image ({peer_python})",
              "harris": "read + corner_harris"}
@@ -200,6 +202,12 @@ def bench_processes(image, repeat, peer_python=None):
     for key, r in res.items():
         print(f"{label[key][:33]:<34}{r['wall']:>8.3f}{r['cpu']:>8.3f}{r['rss_mb']:>9.1f}"
               f"{r['empty_mb']:>11.1f}{r['bytes_per_px']:>7.1f}")
+    print(f"{'medians of ' + str(repeat):<34}" + "   ".join(
+        f"{key} wall {r['wall_median']:.3f} cpu {r['cpu_median']:.3f}" for key, r in res.items()))
+    if "peer" in res:
+        m, p = res["mesoloop"], res["peer"]
+        print(f"this code / peer: wall {m['wall_median'] / p['wall_median']:.3f}, cpu "
+              f"{m['cpu_median'] / p['cpu_median']:.3f} (medians)")
     hw, hc = res["harris"]["wall"], res["harris"]["cpu"]
     for key in pythons:
         r = res[key]

@@ -70,6 +70,107 @@ def _simplify(pts, anchors, tol, keep, stack):
     return np.flatnonzero(keep[:n])
 
 
+def _check_bend_args(labels, tolerance, min_angle, line):
+    """The arguments of :func:`count_bends` checked; the line mask (all False if None)."""
+    if labels.dtype != np.int32 or labels.ndim != 2:
+        raise InputError("labels must be a 2-D int32 array (Image III)")
+    if not tolerance > 0:
+        raise InputError(f"bend tolerance must be > 0 pixels, not {tolerance}")
+    if not 0 <= min_angle < 180:
+        raise InputError(f"bend min_angle must be in [0, 180) degrees, not {min_angle}")
+    if line is None:
+        return np.broadcast_to(np.zeros((1, 1), bool), labels.shape)
+    if line.shape != labels.shape or line.dtype != bool:
+        raise InputError("line mask must be a bool array of the labels' shape")
+    return line
+
+
+class _Buffers:
+    """Work arrays for one outline, grown on demand (never sized by the outer region)."""
+
+    def __init__(self):
+        self.cap = 0
+
+    def get(self, size):
+        if self.cap < size:
+            self.cap = size
+            self.r, self.c = np.empty(size, np.int64), np.empty(size, np.int64)
+            self.keep = np.zeros(size, np.bool_)
+            self.stack = np.empty((size, 2), np.int64)
+        return self.r, self.c, self.keep, self.stack
+
+
+def _outline(labels, line, g, start, area, buffers):
+    """The traced outline of domain ``g`` as (row, col) points, or None under 3 points."""
+    r0, c0 = start
+    # an outline visits each boundary pixel at most 4 times: start from a compact
+    # shape's perimeter and grow to that bound only when the trace overflows
+    size = int(16 * np.sqrt(area) + 64)
+    while True:
+        buf_r, buf_c, _, _ = buffers.get(size)
+        m = _kernels.trace_outline(labels, line, g, r0, c0, buf_r, buf_c)
+        if m > 0 or size >= 4 * area + 16:
+            break
+        size = min(2 * size, int(4 * area + 16))
+    if m < 3:
+        return None
+    return np.column_stack([buf_r[:m], buf_c[:m]]).astype(np.float64)
+
+
+def _anchors(pts, cxy):
+    """Outline points where the simplification is pinned: the nearest to each corner
+    (``real``), plus the farthest-apart points where fewer than two corners are."""
+    if len(cxy):
+        d2 = ((pts[None, :, :] - cxy[:, None, :]) ** 2).sum(axis=2)
+        anchors = np.unique(d2.argmin(axis=1))
+    else:
+        anchors = np.zeros(0, np.int64)
+    real = set(anchors.tolist())
+    if len(anchors) == 0:
+        a0 = 0
+        a1 = int(((pts - pts[a0]) ** 2).sum(axis=1).argmax())
+        a0 = int(((pts - pts[a1]) ** 2).sum(axis=1).argmax())
+        anchors = np.unique([a0, a1])
+    elif len(anchors) == 1:
+        a1 = int(((pts - pts[anchors[0]]) ** 2).sum(axis=1).argmax())
+        anchors = np.unique([anchors[0], a1])
+    return anchors, real
+
+
+def _candidates(verts, vpts, pts, real, cxy, near):
+    """(vertex number, signed turning angle) of every simplified vertex that is not a
+    junction and not close to one."""
+    nv = len(verts)
+    cand = []
+    for k, v in enumerate(verts):
+        if int(v) in real:
+            continue
+        if len(cxy) and np.min(np.hypot(*(cxy - pts[v]).T)) <= near:
+            continue
+        cand.append((k, _turn(vpts[k - 1], vpts[k], vpts[(k + 1) % nv])))
+    return cand
+
+
+def _merge_candidates(cand, vpts, merge, min_angle):
+    """The bends among the candidates, as (col, row): a rounded bend (the outer side of a
+    thick line's turn) gives two or three vertices close together, one bend turning by
+    the sum of their angles."""
+    found = []
+    i = 0
+    while i < len(cand):
+        k0, total = cand[i]
+        j = i + 1
+        while j < len(cand) and cand[j][0] == cand[j - 1][0] + 1 and \
+                np.hypot(*(vpts[cand[j][0]] - vpts[cand[j - 1][0]])) <= merge:
+            total += cand[j][1]
+            j += 1
+        if abs(total) >= min_angle:
+            kk = cand[(i + j - 1) // 2][0]
+            found.append((vpts[kk, 1], vpts[kk, 0]))
+        i = j
+    return found
+
+
 def count_bends(labels, corners, pairs, *, skip=(), tolerance=DEFAULT_BEND_TOLERANCE,
                 min_angle=DEFAULT_BEND_MIN_ANGLE, exclusion=0.0, merge=0.0, line=None):
     """Bends (outline vertices that are not Q-Y corners) of each domain of Image III.
@@ -107,21 +208,11 @@ def count_bends(labels, corners, pairs, *, skip=(), tolerance=DEFAULT_BEND_TOLER
     bends : ndarray of float64, shape (B, 2)
         (col, row) of every bend found (a bend shared by two domains appears twice).
     """
-    if labels.dtype != np.int32 or labels.ndim != 2:
-        raise InputError("labels must be a 2-D int32 array (Image III)")
-    if not tolerance > 0:
-        raise InputError(f"bend tolerance must be > 0 pixels, not {tolerance}")
-    if not 0 <= min_angle < 180:
-        raise InputError(f"bend min_angle must be in [0, 180) degrees, not {min_angle}")
+    line = _check_bend_args(labels, tolerance, min_angle, line)
     h, w = labels.shape
     n = int(labels.max())
     counts = np.zeros(n + 1, np.int64)
     first = np.full(n + 1, -1, np.int64)
-    if line is None:
-        line = np.zeros((1, 1), bool)
-        line = np.broadcast_to(line, labels.shape)
-    elif line.shape != labels.shape or line.dtype != bool:
-        raise InputError("line mask must be a bool array of the labels' shape")
     _kernels.first_pixels(labels, line, first)
     area = np.zeros(n + 1, np.int64)
     _kernels.label_sizes(labels, area)
@@ -129,77 +220,26 @@ def count_bends(labels, corners, pairs, *, skip=(), tolerance=DEFAULT_BEND_TOLER
     pl = pairs[order, 1] if len(pairs) else np.zeros(0, np.int64)
     starts = np.searchsorted(pl, np.arange(n + 2))
     skip = set(int(s) for s in skip)
-    bufs = {}
-
-    def buffers(size):
-        # work arrays for one outline, grown on demand (never sized by the outer region)
-        if bufs.get("cap", 0) < size:
-            bufs.update(cap=size, r=np.empty(size, np.int64), c=np.empty(size, np.int64),
-                        keep=np.zeros(size, np.bool_), stack=np.empty((size, 2), np.int64))
-        return bufs["r"], bufs["c"], bufs["keep"], bufs["stack"]
+    buffers = _Buffers()
     found = []
     near = tolerance + 1.0 + float(exclusion)
     merge = float(merge) + 2.0 * tolerance
     for g in range(1, n + 1):
         if g in skip or first[g] < 0:
             continue
-        r0, c0 = divmod(int(first[g]), w)
-        # an outline visits each boundary pixel at most 4 times: start from a compact
-        # shape's perimeter and grow to that bound only when the trace overflows
-        size = int(16 * np.sqrt(area[g]) + 64)
-        while True:
-            buf_r, buf_c, keep, stack = buffers(size)
-            m = _kernels.trace_outline(labels, line, g, r0, c0, buf_r, buf_c)
-            if m > 0 or size >= 4 * area[g] + 16:
-                break
-            size = min(2 * size, int(4 * area[g] + 16))
-        if m < 3:
+        pts = _outline(labels, line, g, divmod(int(first[g]), w), area[g], buffers)
+        if pts is None:
             continue
-        pts = np.column_stack([buf_r[:m], buf_c[:m]]).astype(np.float64)
         cids = pairs[order[starts[g]:starts[g + 1]], 0]
         cxy = corners[cids][:, ::-1] if len(cids) else np.zeros((0, 2))  # (row, col)
-        if len(cxy):
-            d2 = ((pts[None, :, :] - cxy[:, None, :]) ** 2).sum(axis=2)
-            anchors = np.unique(d2.argmin(axis=1))
-        else:
-            anchors = np.zeros(0, np.int64)
-        real = set(anchors.tolist())
-        if len(anchors) == 0:
-            a0 = 0
-            a1 = int(((pts - pts[a0]) ** 2).sum(axis=1).argmax())
-            a0 = int(((pts - pts[a1]) ** 2).sum(axis=1).argmax())
-            anchors = np.unique([a0, a1])
-        elif len(anchors) == 1:
-            a1 = int(((pts - pts[anchors[0]]) ** 2).sum(axis=1).argmax())
-            anchors = np.unique([anchors[0], a1])
+        anchors, real = _anchors(pts, cxy)
+        _, _, keep, stack = buffers.get(len(pts))
         verts = _simplify(pts, anchors, tolerance, keep, stack)
         if len(verts) < 3:
             continue
         vpts = pts[verts]
-        nv = len(verts)
-        # signed turning angle at every vertex that is not a junction and not close to one
-        cand = []
-        for k, v in enumerate(verts):
-            if int(v) in real:
-                continue
-            if len(cxy) and np.min(np.hypot(*(cxy - pts[v]).T)) <= near:
-                continue
-            cand.append((k, _turn(vpts[k - 1], vpts[k], vpts[(k + 1) % nv])))
-        # a rounded bend (the outer side of a thick line's turn) gives two or three
-        # vertices close together: one bend, turning by the sum of their angles
-        nb = 0
-        i = 0
-        while i < len(cand):
-            k0, total = cand[i]
-            j = i + 1
-            while j < len(cand) and cand[j][0] == cand[j - 1][0] + 1 and \
-                    np.hypot(*(vpts[cand[j][0]] - vpts[cand[j - 1][0]])) <= merge:
-                total += cand[j][1]
-                j += 1
-            if abs(total) >= min_angle:
-                nb += 1
-                kk = cand[(i + j - 1) // 2][0]
-                found.append((vpts[kk, 1], vpts[kk, 0]))
-            i = j
-        counts[g] = nb
+        cand = _candidates(verts, vpts, pts, real, cxy, near)
+        bends = _merge_candidates(cand, vpts, merge, min_angle)
+        found.extend(bends)
+        counts[g] = len(bends)
     return counts, (np.array(found, dtype=np.float64).reshape(-1, 2))

@@ -371,49 +371,60 @@ def bridge_gaps(line, *, max_gap=None, skeleton=None):
         skeleton_branches(line)
     if max_gap is None:
         max_gap = DEFAULT_GAP * width
-    h, w = line.shape
-    bridges = []
-    back = max(3.0 * width, 6.0)
-    from .segment import components
-
-    reach = int(np.ceil(max_gap + width))
-    cos_cone = np.cos(np.radians(30.0))
+    # from every free end: a branch from one, reversed when its free end is the last
     rays = [br if f[0] else br[::-1] for br, f in zip(branches, free) if f[0] or f[1]]
     rays += [br[::-1] for br, f in zip(branches, free) if f[0] and f[1]]
+    bridges = []
     for br in rays:
         if len(br) < max(2.0 * width, 4.0):
             continue
-        e = br[0].astype(np.float64)
-        k = int(min(len(br) - 1, round(back)))
-        d = e - br[k]
-        norm = np.hypot(*d)
-        if norm == 0:
-            continue
-        d /= norm
-        # the nearest pixel of another line piece ahead, within the gap and a cone of
-        # +-30 degrees (the two halves of a contact line drawn from each centre to its
-        # own contact point end side by side, not always in one line); bridges are drawn
-        # after all are found, so that one bridge does not hide the next gap
-        r0, c0 = int(e[0]), int(e[1])
-        rlo, rhi = max(0, r0 - reach), min(h, r0 + reach + 1)
-        clo, chi = max(0, c0 - reach), min(w, c0 + reach + 1)
-        # another piece: not connected to this end inside the window (the whole network
-        # may well be connected farther away)
-        win = np.ascontiguousarray(line[rlo:rhi, clo:chi])
-        comp, _, _ = components(win, True, conn8=True)
-        rr, cc = np.nonzero(win & (comp != comp[r0 - rlo, c0 - clo]))
-        if not len(rr):
-            continue
-        v = np.column_stack([rr + rlo - e[0], cc + clo - e[1]])
-        dist = np.hypot(v[:, 0], v[:, 1])
-        ahead = v @ d
-        ok = (dist <= max_gap + width) & (ahead >= cos_cone * dist) & (dist > 0)
-        if not ok.any():
-            continue
-        j = np.flatnonzero(ok)[np.argmin(dist[ok])]
-        hit = (int(rr[j] + rlo), int(cc[j] + clo))
+        hit = _bridge_target(line, br, width, max_gap)
         if hit is not None:
-            bridges.append(((int(e[0]), int(e[1])), hit))
+            bridges.append(((int(br[0][0]), int(br[0][1])), hit))
+    # drawn after all are found, so that one bridge does not hide the next gap
+    _draw_bridges(line, bridges, width)
+    return bridges
+
+
+def _bridge_target(line, br, width, max_gap):
+    """The line pixel a branch's free end ``br[0]`` is bridged to, or None.
+
+    The nearest pixel of another line piece ahead of the end, within the gap and a cone
+    of +-30 degrees about the branch's direction (from the point 3 line widths back): the
+    two halves of a contact line drawn from each centre to its own contact point end side
+    by side, not always in one line. "Another piece" is one not connected to this end
+    inside the window looked at (the whole network may well be connected farther away).
+    """
+    from .segment import components
+
+    h, w = line.shape
+    e = br[0].astype(np.float64)
+    d = e - br[int(min(len(br) - 1, round(max(3.0 * width, 6.0))))]
+    norm = np.hypot(*d)
+    if norm == 0:
+        return None
+    d /= norm
+    reach = int(np.ceil(max_gap + width))
+    r0, c0 = int(e[0]), int(e[1])
+    rlo, rhi = max(0, r0 - reach), min(h, r0 + reach + 1)
+    clo, chi = max(0, c0 - reach), min(w, c0 + reach + 1)
+    win = np.ascontiguousarray(line[rlo:rhi, clo:chi])
+    comp, _, _ = components(win, True, conn8=True)
+    rr, cc = np.nonzero(win & (comp != comp[r0 - rlo, c0 - clo]))
+    if not len(rr):
+        return None
+    v = np.column_stack([rr + rlo - e[0], cc + clo - e[1]])
+    dist = np.hypot(v[:, 0], v[:, 1])
+    ok = (dist <= max_gap + width) & (v @ d >= np.cos(np.radians(30.0)) * dist) & (dist > 0)
+    if not ok.any():
+        return None
+    j = np.flatnonzero(ok)[np.argmin(dist[ok])]
+    return int(rr[j] + rlo), int(cc[j] + clo)
+
+
+def _draw_bridges(line, bridges, width):
+    """Draw each bridge as a line ``width`` wide (a disk stamped along it)."""
+    h, w = line.shape
     rad = max(0.5, 0.5 * width)
     k = int(np.ceil(rad))
     off = [(dr, dc) for dr in range(-k, k + 1) for dc in range(-k, k + 1)
@@ -427,7 +438,6 @@ def bridge_gaps(line, *, max_gap=None, skeleton=None):
             c = cc + dc
             ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
             line[r[ok], c[ok]] = True
-    return bridges
 
 
 def _sagitta(br):

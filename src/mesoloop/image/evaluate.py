@@ -238,6 +238,46 @@ def _umeyama(src, dst, reflect):
     return s, rot, md - s * rot @ ms
 
 
+def _coarse_rotation(pn, qn, steps):
+    """The rotation (with or without a reflection) of the normalised data points that
+    best meets the normalised image points: the median distance to the nearest one."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pn)
+    best = None
+    for reflect in (False, True):
+        f = np.array([1.0, -1.0 if reflect else 1.0])
+        for th in np.linspace(0.0, 2 * np.pi, steps, endpoint=False):
+            c, s = np.cos(th), np.sin(th)
+            rot = np.array([[c, -s], [s, c]]) @ np.diag(f)
+            cost = float(np.median(tree.query(qn @ rot.T)[0]))
+            if best is None or cost < best[0]:
+                best = (cost, reflect, rot)
+    return best[1], best[2]
+
+
+def _closest_points(p, q, s, rot, t, reflect, spacing, iterations):
+    """Iterated closest points: pairs that are each other's nearest neighbour within
+    half the spacing, refitted by least squares, until the pairs stop changing."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(p)
+    pairs = np.zeros((0, 2), np.int64)
+    for _ in range(iterations):
+        m = q @ (s * rot).T + t
+        d, j = tree.query(m)
+        back = cKDTree(m).query(p)[1]
+        keep = (back[j] == np.arange(len(q))) & (d < 0.5 * spacing)
+        if keep.sum() < 3:
+            break
+        new = np.column_stack([np.flatnonzero(keep), j[keep]])
+        s, rot, t = _umeyama(q[new[:, 0]], p[new[:, 1]], reflect)
+        if len(new) == len(pairs) and np.array_equal(new, pairs):
+            break
+        pairs = new
+    return s, rot, t, pairs
+
+
 def fit_similarity(image_xy, data_xy, *, steps=120, iterations=30):
     """The similarity transform (scale, rotation, reflection, shift) that carries a
     network's junction particles onto an image's corners, without known pairs.
@@ -276,38 +316,11 @@ def fit_similarity(image_xy, data_xy, *, steps=120, iterations=30):
     qr = np.sqrt(((q - qc) ** 2).sum(axis=1).mean())
     if pr == 0 or qr == 0:
         raise InputError("the junctions are all at one point: no mapping can be fitted")
-    pn = (p - pc) / pr
-    qn = (q - qc) / qr
-    tree_p = cKDTree(pn)
-    best = None
-    for reflect in (False, True):
-        f = np.array([1.0, -1.0 if reflect else 1.0])
-        for th in np.linspace(0.0, 2 * np.pi, steps, endpoint=False):
-            c, s = np.cos(th), np.sin(th)
-            rot = np.array([[c, -s], [s, c]]) @ np.diag(f)
-            d, _ = tree_p.query(qn @ rot.T)
-            cost = float(np.median(d))
-            if best is None or cost < best[0]:
-                best = (cost, reflect, rot)
-    _, reflect, rot = best
+    reflect, rot = _coarse_rotation((p - pc) / pr, (q - qc) / qr, steps)
     s = pr / qr
     t = pc - s * rot @ qc
-    tree = cKDTree(p)
     spacing = float(np.median(cKDTree(p).query(p, k=2)[0][:, 1]))
-    pairs = np.zeros((0, 2), np.int64)
-    for _ in range(iterations):
-        m = q @ (s * rot).T + t
-        d, j = tree.query(m)
-        back = cKDTree(m).query(p)[1]
-        mutual = back[j] == np.arange(len(q))
-        keep = mutual & (d < 0.5 * spacing)
-        if keep.sum() < 3:
-            break
-        new = np.column_stack([np.flatnonzero(keep), j[keep]])
-        s, rot, t = _umeyama(q[new[:, 0]], p[new[:, 1]], reflect)
-        if len(new) == len(pairs) and np.array_equal(new, pairs):
-            break
-        pairs = new
+    s, rot, t, pairs = _closest_points(p, q, s, rot, t, reflect, spacing, iterations)
     m = q @ (s * rot).T + t
     d = np.hypot(*(m[pairs[:, 0]] - p[pairs[:, 1]]).T) if len(pairs) else np.zeros(0)
     rms = float(np.sqrt((d ** 2).mean())) if len(d) else float("inf")

@@ -1,6 +1,5 @@
 """The whole recognition of one contact-network image (the paper's Section 2)."""
 
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -191,26 +190,33 @@ def recognize(image, *, lines="auto", min_area=DEFAULT_MIN_AREA, probe=DEFAULT_P
                 px_per_m=px_per_m, threshold=threshold, merge=merge, flatten=flatten,
                 max_gap=max_gap, crop=crop)
     ci = _contact_image(image, lines, colour, tolerance, min_area, max_pixels)
+    if colour is not None or not _may_fall_back(image, lines):
+        return _recognize(ci, lines=lines, **opts)
     try:
         res = _recognize(ci, lines=lines, **opts)
+    except InputError as exc:
+        res, first = None, exc
+    if res is not None and _has_loops(res):
+        return res
+    fallback = _colour_fallback(image, lines, tolerance, min_area, max_pixels, opts)
+    if fallback is not None:
+        return fallback
+    if res is None:
+        raise first
+    return res
+
+
+def _colour_fallback(image, lines, tolerance, min_area, max_pixels, opts):
+    """The recognition with the lines taken by colour (``"auto"``), if it finds loops."""
+    try:
+        ci = _contact_image(image, lines, "auto", tolerance, min_area, max_pixels)
+        res = _recognize(ci, lines=lines, **opts)
     except InputError:
-        res = None
-        if colour is not None or not _may_fall_back(image, lines):
-            raise
-        first = sys.exc_info()[1]
-    if colour is None and _may_fall_back(image, lines) and (res is None
-                                                             or not _has_loops(res)):
-        try:
-            ci2 = _contact_image(image, lines, "auto", tolerance, min_area, max_pixels)
-            res2 = _recognize(ci2, lines=lines, **opts)
-        except InputError:
-            res2 = None
-        if res2 is not None and _has_loops(res2):
-            res2.params["lines_fallback"] = (
-                "the lines taken by darkness gave no loop; 'auto' chose this colour")
-            return res2
-        if res is None:
-            raise first
+        return None
+    if not _has_loops(res):
+        return None
+    res.params["lines_fallback"] = (
+        "the lines taken by darkness gave no loop; 'auto' chose this colour")
     return res
 
 
