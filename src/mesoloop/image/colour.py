@@ -134,8 +134,9 @@ def colour_classes(rgb, *, min_fraction=0.002):
     Returns
     -------
     list of str
-        The names of :data:`_CLASSES` whose hue window (+-30 degrees) holds at least
-        ``min_fraction`` of the pixels with a chroma over 64, most pixels first, then
+        The names of :data:`_CLASSES` whose hue window (+-30 degrees) holds, among the
+        pixels with a chroma over 64, at least ``min_fraction`` of the image's pixels
+        (counted on a subsample of about 250,000), most pixels first, then
         ``"colormap"`` when two or more classes are present.
     """
     rgb = np.asarray(rgb)
@@ -150,12 +151,11 @@ def colour_classes(rgb, *, min_fraction=0.002):
     for name, h0 in _CLASSES.items():
         d = np.abs(h - h0) % 360.0
         counts[name] = int((np.minimum(d, 360.0 - d) <= DEFAULT_TOLERANCE).sum())
-    total = int(sat.sum())
     names = [k for k, v in sorted(counts.items(), key=lambda kv: -kv[1])
-             if v >= max(1, min_fraction * sub.size) and v > 0]
+             if v >= max(1, min_fraction * sat.size)]
     if len(names) >= 2:
         names.append("colormap")
-    return names if total else []
+    return names
 
 
 def _neighbours(sk):

@@ -156,7 +156,8 @@ def polarity_samples(luma, target=1024 * 1024):
 def detect_polarity(luma, maxval, *, min_area=AnalysisConfig.min_area, target=1024 * 1024):
     """Whether the contact lines are the dark class of ``luma``.
 
-    The two Otsu classes (the threshold of the whole image) are told apart by topology,
+    The two Otsu classes (the threshold of the histogram of the block minima and maxima
+    below: of the whole image when it is small) are told apart by topology,
     not by their size: the lines form one connected network (few 8-connected components
     of at least ``min_area`` pixels), the loop interiors are many separate blobs
     (4-connected components of the class eroded by the 4-neighbourhood, at least
@@ -181,10 +182,16 @@ def detect_polarity(luma, maxval, *, min_area=AnalysisConfig.min_area, target=10
         True for dark lines on a light background.
     """
     from . import _kernels
-    from .segment import components
+    from .segment import components, otsu_of_histogram
 
-    t = _otsu_split(luma, maxval)
     low, high_img = polarity_samples(luma, target)
+    # Otsu on the histogram of the block minima and maxima together: every block's
+    # extremes, so an image that is not uniform never gives a uniform sample (and an
+    # image of at most ``target`` pixels gives its own histogram, twice)
+    hist = np.zeros(maxval + 1, np.int64)
+    _kernels.histogram(low, hist)
+    _kernels.histogram(high_img, hist)
+    t = otsu_of_histogram(hist)
 
     def score(img, lines_value):
         high = img > t

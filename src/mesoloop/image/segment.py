@@ -83,6 +83,17 @@ def otsu_threshold(values, nbins=None):
         raise InputError(f"grey levels exceed nbins={nbins}")
     hist = np.zeros(nbins, np.int64)
     _kernels.histogram(v.reshape(1, -1) if v.ndim != 2 else v, hist)
+    return otsu_of_histogram(hist)
+
+
+def otsu_of_histogram(hist):
+    """Otsu's threshold of a histogram (see :func:`otsu_threshold`), ties averaged.
+
+    Raises
+    ------
+    InputError
+        When fewer than two grey levels are occupied.
+    """
     if np.count_nonzero(hist) < 2:
         raise InputError("image is uniform: Otsu's threshold is undefined")
     eta = otsu_variance(hist)
