@@ -238,3 +238,43 @@ if __name__ == "__main__":  # the figure, to look at
     from PIL import Image
 
     Image.fromarray(_force_figure(synthetic_network(7, 8, seed=3))).save("force_figure.png")
+
+
+def test_crop_leaves_the_frame_out():
+    from ._draw import grid
+
+    _, _, net = grid(4, 24, 12, 2)
+    h, w = net.shape
+    fig = np.full((h + 80, w + 120), 255, np.uint8)
+    fig[40:40 + h, 60:60 + w] = net
+    # a figure's frame and a tick label outside the network's box
+    fig[5:8, :] = 0
+    fig[-8:-5, :] = 0
+    fig[:, 5:8] = 0
+    fig[:, -8:-5] = 0
+    fig[20:30, 20:24] = 0
+    box = (60, 40, 60 + w, 40 + h)
+    res = recognize(fig, crop=box)
+    ref = recognize(net)
+    assert res.n_loops == ref.n_loops == 16
+    assert np.array_equal(np.sort(res.columns["junction_sides"]),
+                          np.sort(ref.columns["junction_sides"]))
+    with pytest.raises(InputError, match="crop box"):
+        recognize(fig, crop=(0, 0, w + 500, 10))
+    r = CliRunner().invoke(main, ["image", "x.png", "-o", "o", "--crop", "1,2,3"])
+    assert r.exit_code == 2 and "--crop" in r.output
+
+
+def test_truth_format_errors(tmp_path):
+    from PIL import Image
+
+    Image.fromarray(np.full((20, 20), 255, np.uint8)).save(tmp_path / "a.png")
+    for args, words in ((["--truth-format", "pegs"], "--truth-format"),
+                        (["--truth", str(tmp_path / "a.png"), "--truth-format", "nope"],
+                         "unknown format"),
+                        (["--truth", str(tmp_path / "missing.npz")], "no such file"),
+                        (["--lines", "#12"], "#rrggbb")):
+        r = CliRunner().invoke(main, ["image", str(tmp_path / "a.png"), "-o",
+                                      str(tmp_path / "o"), *args])
+        assert r.exit_code == 2 and words in r.output, r.output
+        assert not (tmp_path / "o").exists()
