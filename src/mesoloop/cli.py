@@ -88,6 +88,25 @@ def _progress_option(func):
                         help="Progress bars on stderr (a line every 30 s into a file).")(func)
 
 
+def _measures_option(func):
+    """``--measures``: which measures of each snapshot go into indexes.csv."""
+    return click.option("--measures", default=None, metavar="LIST",
+                        help="Measures of each snapshot, comma separated: loops, rigidity, "
+                             "chains, transitions, or all (analysis.measures; default: "
+                             "loops,chains,transitions, since the rigidity costs about a "
+                             "third of the loops' time again). The loops are always "
+                             "computed.")(func)
+
+
+def _measure_names(value):
+    """``--measures`` as the tuple of analysis.measures (None: not given)."""
+    if value is None:
+        return None
+    from ._measures import parse_measures
+
+    return parse_measures(value)
+
+
 def _jobs_options(func):
     """``--jobs`` and ``--dask``: where the analysis of many snapshots or images runs."""
     func = click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
@@ -199,16 +218,29 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
 @click.option("--allow-crossings", is_flag=True,
               help="Trace a network whose branches cross and list the crossings in "
                    "summary.json instead of refusing it.")
-def network(out, allow_crossings, **inputs):
+@click.option("--measures", default="loops", show_default=True, metavar="LIST",
+              help="Also: chains (OUT/chains.csv, needs contact forces), rigidity "
+                   "(OUT/rigidity.json, the rigid skeleton's loops in summary.json); comma "
+                   "separated, or all but transitions (which need two frames).")
+def network(out, allow_crossings, measures, **inputs):
     """Exact contact loops of a contact network (faces of the planar contact graph)."""
+    from ._measures import network_measures, parse_measures
     from .network import find_loops
     from .network.summary import write_network_results
 
+    names = parse_measures(measures)
+    if measures.strip() == "all":  # one frame: every measure that one frame has
+        names = tuple(m for m in names if m != "transitions")
     net = _load_network(**inputs)
     loops = find_loops(net, allow_crossings=allow_crossings)
-    s = write_network_results(out, net, loops, allow_crossings=allow_crossings,
+    # every measure is computed before anything is written
+    summary_extra, write_extra = network_measures(net, names)
+    s = write_network_results(out, net, loops, measures=summary_extra,
+                              allow_crossings=allow_crossings,
                               **{k: (list(v) if isinstance(v, tuple) else v)
                                  for k, v in inputs.items() if v not in (None, False, ())})
+    for line in write_extra(out):
+        click.echo(line)
     eu = s["euler"]
     nf = s["number_fraction"]
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
@@ -278,17 +310,22 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               show_default=True, help="Most varimax sweeps (SPSS's default is 25).")
 @click.option("--tol", type=float, default=AnalysisConfig.varimax_tol, show_default=True,
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
+@click.option("--columns", default=None, metavar="LIST",
+              help="Variables of the Pearson matrix, PCA and regression, comma separated "
+                   "(default: the eight indexes), e.g. omega_3,A_3,n_chains,"
+                   "rigid_particle_fraction.")
 def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components,
-              min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol):
+              min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol, columns):
     """Pearson matrix, PCA with varimax, component scores and regressions of TABLE.
 
     TABLE is a CSV with columns omega_3, omega_4, omega_5, omega_6+, A_3, A_4, A_5, A_6+
-    (fractions or percent) and any of axial_strain, volumetric_strain, q; other columns
-    are ignored. Nothing is written unless the whole analysis succeeds.
+    (fractions or percent), or the columns of --columns, and any of axial_strain,
+    volumetric_strain, q; other columns are ignored. Nothing is written unless the whole
+    analysis succeeds.
     """
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
-    data = read_index_table(table, method=method)
+    data = read_index_table(table, method=method, columns=columns)
     data = select_rows(data, min_axial_strain=min_axial_strain,
                        max_axial_strain=max_axial_strain)
     result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
@@ -299,7 +336,8 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
                    min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
                    components=components, min_eigenvalue=min_eigenvalue,
                    cumulative_pct=cumulative_pct, strain_percent=strain_percent,
-                   max_iter=max_iter, tol=tol)
+                   max_iter=max_iter, tol=tol,
+                   **({"columns": list(data.indexes.columns)} if columns else {}))
     p = result.pca
     click.echo(f"{data.n_rows} rows; {p.n_components} components ({p.rule}), "
                f"{p.cumulative_pct[p.n_components - 1]:.3f} % of the variance")
@@ -687,11 +725,12 @@ def export_cmd(sources, out, fmt):
 @click.option("--line-width", type=float, default=None,
               help="Line width of the images in pixels (analysis.line_width; default "
                    f"{AnalysisConfig.line_width:g}).")
+@_measures_option
 @_analysis_options
 @_jobs_options
 @_progress_option
 def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
-            config_file, sets, jobs, dask_address, progress):
+            measures, config_file, sets, jobs, dask_address, progress):
     """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv), or of every
     frame of --format FMT INPUT... (writes OUT/indexes.csv; then mesoloop report OUT).
 
@@ -703,7 +742,8 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 
     options = {"--images": ("images", images),
                "--px-per-diameter": ("px_per_diameter", px_per_diameter),
-               "--line-width": ("line_width", line_width)}
+               "--line-width": ("line_width", line_width),
+               "--measures": ("measures", _measure_names(measures))}
     if fmt is not None:
         from .network.formats import parse_options
         from .series import analyse_series
@@ -786,10 +826,12 @@ def report(run, method, max_axial_strain, components, no_stats, config_file, set
                    "graph_junctions).")
 @click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
               help="Run directory (new or empty, or the run to resume).")
+@_measures_option
 @_jobs_options
 @_progress_option
 def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
-            start_from, max_steps, resume, images, method, out, jobs, dask_address, progress):
+            start_from, max_steps, resume, images, method, out, measures, jobs, dask_address,
+            progress):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
     from .config import read_analysis
     from .pipeline import run_study
@@ -799,7 +841,8 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
                          sets, start_from)
     # judged before the simulation starts: a bad value costs no run
     analysis = _analysis(read_analysis(out) if resume else None, config_file, sets,
-                         **{"--images": ("images", images), "--method": ("method", method)})
+                         **{"--images": ("images", images), "--method": ("method", method),
+                            "--measures": ("measures", _measure_names(measures))})
     res = run_study(config, out, resume=resume, analysis=analysis, progress=progress,
                     engine=engine, jobs=jobs, dask=dask_address,
                     start_from=start_from, max_steps=max_steps, echo=click.echo)

@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .rundir import LOOP_TYPES
+from .rundir import LOOP_TYPES, TRANSITION_COLUMNS
 
 __all__ = ["LoopTransitions", "track_loops", "loop_lifetimes", "TRANSITION_COLUMNS",
            "EVENTS"]
@@ -68,12 +68,6 @@ __all__ = ["LoopTransitions", "track_loops", "loop_lifetimes", "TRANSITION_COLUM
 #: The kinds of event, in the order of :attr:`LoopTransitions.counts`.
 EVENTS = ("kept", "merged", "split", "rearranged", "born", "gone")
 
-#: Columns of ``indexes.csv`` from :meth:`LoopTransitions.summary` (the pair that ends at
-#: the row's snapshot; NaN on the first).
-TRANSITION_COLUMNS = ("tr_kept", "tr_merged", "tr_split", "tr_rearranged", "tr_born",
-                      "tr_gone", "tr_kept_fraction", "tr_merge_rate", "tr_split_rate",
-                      "tr_rearrange_rate", "tr_birth_rate", "tr_death_rate",
-                      "tr_balance_holds")
 
 
 @dataclass(frozen=True)
@@ -397,7 +391,7 @@ def loop_lifetimes(series, strains=None, contacts=None):
     -------
     pandas.DataFrame
         One row a loop: ``type`` (of its side count at its first snapshot), ``first``,
-        ``last`` (snapshot numbers), ``snapshots`` (how many it lives in), ``strain_span``
+        ``last`` (snapshot numbers), ``n_snapshots`` (how many it lives in), ``strain_span``
         (strain from its first to its last snapshot), ``from_start`` (alive at the first
         snapshot, so its birth is unseen) and ``to_end`` (alive at the last).
     """
@@ -431,7 +425,7 @@ def loop_lifetimes(series, strains=None, contacts=None):
             rows[nxt[j]][2] = s
         track = nxt
     frame = pd.DataFrame(rows, columns=["type", "first", "last"])
-    frame["snapshots"] = frame["last"] - frame["first"] + 1
+    frame["n_snapshots"] = frame["last"] - frame["first"] + 1
     frame["strain_span"] = strains[frame["last"].to_numpy()] - strains[frame["first"].to_numpy()]
     frame["from_start"] = frame["first"] == 0
     frame["to_end"] = frame["last"] == len(series) - 1
