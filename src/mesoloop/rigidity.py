@@ -112,12 +112,34 @@ class RigidClusters:
         return self.spans_x | self.spans_y
 
     def particles_of(self, label):
-        """Particle indices (sorted) of cluster ``label``."""
+        """Particle indices (sorted) of cluster ``label``.
+
+        Parameters
+        ----------
+        label : int
+            A cluster, in ``[0, n_clusters)``.
+
+        Returns
+        -------
+        int64 ndarray
+            A copy.
+        """
         offsets, members = self._members
         return members[offsets[label]:offsets[label + 1]].copy()
 
     def contacts_of(self, label):
-        """Contact indices (rows of the network's ``contacts``) of cluster ``label``."""
+        """Contact indices (rows of the network's ``contacts``) of cluster ``label``.
+
+        Parameters
+        ----------
+        label : int
+            A cluster, in ``[0, n_clusters)``.
+
+        Returns
+        -------
+        int64 ndarray
+            Sorted.
+        """
         return np.flatnonzero(self.contact_label == label)
 
     # -- whole sample -----------------------------------------------------------------------
@@ -190,17 +212,47 @@ class RigidClusters:
 
     # -- the rigid skeleton -----------------------------------------------------------------
     def skeleton(self, network):
-        """The network of the rigid-cluster contacts alone (see :func:`rigid_skeleton`)."""
+        """The network of the rigid-cluster contacts alone (see :func:`rigid_skeleton`).
+
+        Parameters
+        ----------
+        network : mesoloop.network.ContactNetwork
+            The network these clusters were found in.
+
+        Returns
+        -------
+        mesoloop.network.ContactNetwork
+        """
         return rigid_skeleton(network, self)
 
     def skeleton_loops(self, network):
-        """The loops of the rigid skeleton (see :func:`rigid_skeleton_loops`)."""
+        """The loops of the rigid skeleton (see :func:`rigid_skeleton_loops`).
+
+        Parameters
+        ----------
+        network : mesoloop.network.ContactNetwork
+            The network these clusters were found in.
+
+        Returns
+        -------
+        mesoloop.network.Loops
+        """
         return rigid_skeleton_loops(network, self)
 
     def skeleton_indexes(self, network):
         """L3..L6+ of the rigid skeleton's loops, as :func:`mesoloop.indexes.loop_indexes`.
 
         Side counts are ``sides`` (particles around the loop), as in the loop tables.
+
+        Parameters
+        ----------
+        network : mesoloop.network.ContactNetwork
+            The network these clusters were found in.
+
+        Returns
+        -------
+        dict
+            As :func:`mesoloop.indexes.loop_indexes`.
         """
         from .indexes import loop_indexes
 
@@ -267,8 +319,6 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     ``min_particles`` particles whose contacts leave it no internal floppy mode; each
     contact between two of its particles belongs to it.
     """
-    from . import _rigidity_kernels as K
-
     n, m = network.n_particles, network.n_contacts
     src = network.source
     if rattlers not in ("keep", "remove"):
@@ -292,11 +342,10 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
         kept = network.backbone_contacts
     constraints = np.where(kept, np.where(slide, 1, 2) if frictional else 1, 0)
 
-    # edges of the game: one per constraint; the wall body (if any) is vertex n
+    # edges of the game: one per constraint; the walls' vertices (if any) come after n
     contact_of_edge = np.repeat(np.arange(m), constraints)
     eu = network.contacts[contact_of_edge, 0]
     ev = network.contacts[contact_of_edge, 1]
-    n_wall_edges = 0
     n_vertices = n
     constraint_edge = np.ones(len(eu), dtype=bool)  # edges that are constraints of the data
     if walls == "fixed":

@@ -12,7 +12,7 @@ from ..errors import InputError
 from ..rundir import PCA_FILE, REGRESSION_FILE
 from .pca import MULTICOLLINEAR_R, PCAResult, PearsonResult, pca, pearson_matrix
 from .regression import regress
-from .table import INDEX_COLUMNS, STRAIN_COLUMNS, IndexTable
+from .table import STRAIN_COLUMNS, IndexTable
 
 __all__ = ["Analysis", "analyse_table", "write_analysis", "OUTPUT_FILES"]
 
@@ -58,7 +58,14 @@ class Analysis:
     strain_scale: float
 
     def pca_dict(self):
-        """Contents of ``pca.json`` (without provenance)."""
+        """Contents of ``pca.json`` (without provenance).
+
+        Returns
+        -------
+        dict
+            :meth:`PCAResult.to_dict` with the multicollinearity threshold and pairs,
+            ``n_rows``, the index unit of the source and the row labels.
+        """
         out = self.pca.to_dict()
         out["multicollinear_threshold"] = self.pearson.threshold
         out["multicollinear_pairs"] = self.pearson.to_dict()["multicollinear_pairs"]
@@ -69,7 +76,14 @@ class Analysis:
         return out
 
     def regression_dict(self):
-        """Contents of ``regression.json`` (without provenance): one entry per macro column."""
+        """Contents of ``regression.json`` (without provenance): one entry per macro column.
+
+        Returns
+        -------
+        dict
+            Response name -> :meth:`RegressionResult.to_dict` with ``unit_scale`` (the
+            factor the strains were multiplied by, 1 for q).
+        """
         out = {}
         for name, res in self.regressions.items():
             d = res.to_dict()
@@ -78,7 +92,16 @@ class Analysis:
         return out
 
     def tables(self):
-        """Every table as a DataFrame, keyed by its CSV file name."""
+        """Every table as a DataFrame, keyed by its CSV file name.
+
+        Returns
+        -------
+        dict of str to pandas.DataFrame
+            ``correlation.csv``, ``total_variance.csv``, ``unrotated_loadings.csv``,
+            ``rotated_loadings.csv``, ``score_coefficients.csv``, ``scores.csv``, and per
+            response ``regression_<name>.csv`` (its coefficients) and ``fit_<name>.csv``
+            (actual against fitted), and ``regression_summary.csv``.
+        """
         p = self.pca
         comps = p.component_names
         tabs = {"correlation.csv": self.pearson.to_frame()}
@@ -158,7 +181,7 @@ def analyse_table(
     max_iter, tol : optional
         Varimax limits (SPSS's 25 sweeps and 1e-5).
     threshold : float, optional
-        |R| above which index pairs are flagged as multicollinear.
+        ``|R|`` above which index pairs are flagged as multicollinear.
 
     Returns
     -------
@@ -172,7 +195,7 @@ def analyse_table(
     """
     if not np.isfinite(strain_scale) or strain_scale <= 0:
         raise InputError(f"strain_scale must be a positive number, not {strain_scale}")
-    x = table.indexes[list(INDEX_COLUMNS)]
+    x = table.indexes  # the eight indexes, or the columns chosen (read_index_table)
     pear = pearson_matrix(x, threshold=threshold, source=table.source)
     res = pca(
         x,
