@@ -29,7 +29,6 @@ depend on the engine's threads, and the aggregation reads the members in their o
 import itertools
 import json
 import math
-import os
 import shutil
 import time
 import tomllib
@@ -52,11 +51,11 @@ __all__ = [
     "Member",
     "aggregate",
     "band_table",
+    "bootstrap_ci",
     "claim_table",
-    "coefficient_table",
-    "congruence_table",
     "ensemble_indexes",
     "ensemble_spec",
+    "member_claims",
     "member_states",
     "members_of",
     "parse_seeds",
@@ -629,10 +628,6 @@ def _member_method(table):
     return rundir.IMAGE if rundir.IMAGE in present else rundir.GRAPH_JUNCTIONS
 
 
-def _label_columns(spec):
-    return ["member", *spec.sweep_keys, "seed"]
-
-
 def ensemble_indexes(ens_dir, spec, members, status=None):
     """Every finished member's ``indexes.csv`` in one long table.
 
@@ -1005,15 +1000,19 @@ def statistics_across(long, spec, method=None):
     x = sm.add_constant(scores.to_numpy(float), has_constant="add")
     for resp, reg in pooled.regressions.items():
         y = reg.actual
-        fit = sm.OLS(y, x).fit(cov_type="cluster", cov_kwds={"groups": pd.factorize(
-            groups)[0]})
-        ci = fit.conf_int(alpha=1 - LEVEL)
+        if len(set(groups)) >= 2:
+            fit = sm.OLS(y, x).fit(cov_type="cluster",
+                                   cov_kwds={"groups": pd.factorize(groups)[0]})
+            se, ci = fit.bse, fit.conf_int(alpha=1 - LEVEL)
+        else:  # one member: no between-member spread to estimate the covariance from
+            fit = sm.OLS(y, x).fit()
+            se, ci = np.full(x.shape[1], np.nan), np.full((x.shape[1], 2), np.nan)
         for j, term in enumerate(["constant", *comps]):
             sub = member_coefs[(member_coefs["response"] == resp)
                                & (member_coefs["term"] == term)]["B"]
             s = _summary(sub)
             table.append({"response": resp, "term": term, "pooled_B": float(fit.params[j]),
-                          "pooled_se_cluster": float(fit.bse[j]),
+                          "pooled_se_cluster": float(se[j]),
                           "pooled_ci_low": float(ci[j, 0]), "pooled_ci_high": float(ci[j, 1]),
                           "pooled_se_ols": float(([reg.intercept_std_err]
                                                   + list(reg.std_err))[j]),
@@ -1024,16 +1023,6 @@ def statistics_across(long, spec, method=None):
             "member_congruence": member_congruence, "member_coefficients": member_coefs,
             "coefficients": pd.DataFrame(table), "method": method, "analysis": ana,
             "n_clusters": int(len(set(groups)))}
-
-
-def congruence_table(stats):
-    """The congruence summary of :func:`statistics_across` (mean and min per component)."""
-    return stats["congruence"]
-
-
-def coefficient_table(stats):
-    """The coefficient summary of :func:`statistics_across`."""
-    return stats["coefficients"]
 
 
 # -- the paper's claims ------------------------------------------------------------------------

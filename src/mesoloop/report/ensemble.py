@@ -32,10 +32,6 @@ _MACRO_PANELS = (("history", "q_over_sigma3", "q / sigma3", 1.0),
                  ("indexes", "coordination_number", "coordination number Z", 1.0))
 
 
-def _group_label(row, keys):
-    return ", ".join(f"{k}={row[k]}" for k in keys) if keys else "all members"
-
-
 def _groups(frame, keys):
     if not keys:
         return [("all members", frame)]
