@@ -201,3 +201,51 @@ def test_the_protocol_states_the_relaxation_it_ran(tmp_path):
                     engine="lammps")
     assert "protocol.isotropic_relaxation" in str(info.value)
     assert not never.exists()
+
+
+def test_both_preparations_hand_the_loading_the_same_kind_of_state(tmp_path, monkeypatch):
+    # what the isotropic stage leaves at the start of the biaxial stage, either way (docs/
+    # dem.md, "Does the preparation change the loading?"): no tangential spring carried
+    # into the loading (the stage is frictionless, the loading's friction starts from an
+    # unstretched spring), no spin, the walls at sigma0 and the disks at rest or, damped,
+    # nearly (their own motion, kept); FIRE's minimiser velocities are not handed on
+    from mesoloop.dem import biaxial
+    from mesoloop.network import rattler_mask
+
+    handed = {}
+    start = biaxial._Driver.start_biaxial
+
+    def look(driver):
+        sysm = driver.system
+        me = sysm.measure(driver.config.contact.prep_friction)
+        before = dict(shear=sysm.shear.copy(), wall_shear=sysm.wall_shear.copy(),
+                      omega=sysm.omega.copy(), stress=me.wall_stress.copy(),
+                      ratio=me.unbalanced_ratio, rattler=rattler_mask(me.contacts, sysm.n))
+        start(driver)
+        handed[driver.config.protocol.isotropic_relaxation] = dict(
+            before, velocity=sysm.velocity.copy(), wall_velocity=sysm.wall_velocity.copy(),
+            wall_integral=sysm.wall_integral_velocity.copy())
+
+    monkeypatch.setattr(biaxial._Driver, "start_biaxial", look)
+    cfg = replace_values(preset("demo"), TINY)
+    for way in ("fire", "damped"):
+        run_biaxial(replace_values(cfg, {"protocol": {"isotropic_relaxation": way}}),
+                    tmp_path / way)
+    assert set(handed) == {"fire", "damped"}
+    s0 = cfg.protocol.confining_stress
+    for way, st in handed.items():
+        assert st["shear"].size > 0 and not st["shear"].any(), way
+        assert not st["wall_shear"].any(), way
+        assert not st["omega"].any(), way
+        assert np.abs(st["stress"] - s0).max() < cfg.protocol.stress_tolerance * s0, way
+        assert st["ratio"] < cfg.protocol.equilibrium_ratio, way
+        assert not st["wall_integral"].any(), way  # the servo's PI term starts afresh
+    fire, damped = handed["fire"], handed["damped"]
+    assert not fire["velocity"].any()
+    # the damped stage's residual motion, against the loading's top wall speed: the load
+    # bearing disks creep; a rattler (no force, so no local damping) may keep flying
+    v_top = cfg.protocol.loading_velocity
+    carried = ~damped["rattler"]
+    assert carried.sum() > damped["rattler"].sum()
+    assert np.abs(damped["velocity"][carried]).max() < 1e-2 * v_top
+    assert np.abs(damped["wall_velocity"][:2]).max() < 1e-2 * v_top
