@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import AnalysisConfig
 from .errors import InputError
 from .rundir import CHAIN_COLUMNS
 
@@ -457,8 +458,9 @@ def _trace(network, links, min_particles):
             np.asarray(angles, dtype=np.float64) % 180.0)
 
 
-def draw_chains(network, chains, *, rendering=None, px_per_diameter=20.0, line_width=2.0,
-                chain_width=None, colour=(214, 39, 40)):
+def draw_chains(network, chains, *, rendering=None,
+                px_per_diameter=AnalysisConfig.px_per_diameter,
+                line_width=AnalysisConfig.line_width, chain_width=None, colour=(214, 39, 40)):
     """The contact-network image with the force chains drawn over it.
 
     Parameters
