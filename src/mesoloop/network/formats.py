@@ -11,24 +11,24 @@ each may be a glob pattern (``*``, ``?``, ``[``), whose matches are taken in nat
 one input. Formats whose files hold many frames (LAMMPS and LIGGGHTS dumps, MercuryDPM,
 PeGS2 and YADE step-indexed tables) give one frame per frame of the files.
 
-======================  =========================================  =======================
-format                  inputs                                     frames
-======================  =========================================  =======================
-``csv``                 particles CSV, contacts CSV                one per file (pair)
-``lammps``              ``dump custom`` atoms, ``dump local`` pairs  every dump frame
-``liggghts``            atoms dump, ``dump local`` of              every dump frame
-                        ``compute pair/gran/local``
-``mercurydpm``          ``.data``, ``.fstat``                      every ``.fstat`` frame
-``pegs``                ``particle_positions.txt``,                every ``frame`` value
-                        ``Adjacency_list.txt`` (or their folder);
-                        or ``*_contacts.mat`` of ``contactDetect``  one per file
-``yade``                ``yade_particles.csv``, ``yade_contacts.csv``  every ``iter`` value
-                        (or their folder; docs/yade_export.py)
-``rigidlibrary``        a RigidLibrary data folder                 every ``PosVel*.dat`` of
-                                                                   a simulation, every
-                                                                   ``frame`` of an experiment
-``snapshot``            a mesoloop snapshot ``.npz``               one per file
-======================  =========================================  =======================
+================  ==============================================  ===============================
+format            inputs                                          frames
+================  ==============================================  ===============================
+``csv``           particles CSV, contacts CSV                     one per file (pair)
+``lammps``        ``dump custom`` atoms, ``dump local`` pairs     every dump frame
+``liggghts``      atoms dump, ``dump local`` of                   every dump frame
+                  ``compute pair/gran/local``
+``mercurydpm``    ``.data``, ``.fstat``                           every ``.fstat`` frame
+``pegs``          ``particle_positions.txt``,                     every ``frame`` value
+                  ``Adjacency_list.txt`` (or their folder);
+                  or ``*_contacts.mat`` of ``contactDetect``      one per file
+``yade``          ``yade_particles.csv``, ``yade_contacts.csv``   every ``iter`` value
+                  (or their folder; docs/yade_export.py)
+``rigidlibrary``  a RigidLibrary data folder                      every ``PosVel*.dat`` of a
+                                                                  simulation, every ``frame``
+                                                                  of an experiment
+``snapshot``      a mesoloop snapshot ``.npz``                    one per file
+================  ==============================================  ===============================
 
 Every reader returns a validated :class:`~mesoloop.network.core.ContactNetwork` whose
 ``meta`` holds the frame's ``step`` (and ``time`` where the format has one), and raises
@@ -82,6 +82,21 @@ __all__ = [
 #: frame's time where the format has one, else None; ``index``: 0-based position among
 #: the frames; ``files``: ``((path, frame within that file), ...)`` per input.
 Frame = namedtuple("Frame", "step time index files")
+Frame.__doc__ = """One frame of a format's inputs.
+
+Attributes
+----------
+step : int
+    The producer's timestep (LAMMPS, LIGGGHTS), frame number (PeGS2), iteration (YADE),
+    the frame's number among the ``.fstat`` frames (MercuryDPM) or the number in the file
+    name.
+time : float or None
+    The frame's time where the format has one.
+index : int
+    0-based position among the frames of the inputs.
+files : tuple of (str, int)
+    ``(path, frame within that file)`` per input.
+"""
 
 
 @dataclass(frozen=True)
@@ -287,7 +302,13 @@ def _pick(form, frames, frame, step, source):
 
 
 def format_names():
-    """The names of the registered formats, in the registry's order."""
+    """The names of the registered formats, in the registry's order.
+
+    Returns
+    -------
+    list of str
+        The keys of :data:`FORMATS`.
+    """
     return list(FORMATS)
 
 
@@ -301,6 +322,13 @@ def parse_options(fmt, items):
 
     ``cell=LX,LY``, ``shear_shift=S``, ``scale=S`` (numbers), ``pair_columns=A,B``,
     ``force_column=NAME``, ``layout="pos id force delta"``.
+
+    Parameters
+    ----------
+    fmt : str
+        A format of :data:`FORMATS`.
+    items : iterable of str
+        ``KEY=VALUE`` texts.
 
     Returns
     -------
@@ -396,6 +424,15 @@ def read_frame(fmt, inputs, frame=-1, step=None, **options):
 
 def iter_frames(fmt, inputs, **options):
     """Every frame of the inputs, in order, listing them once.
+
+    Parameters
+    ----------
+    fmt : str
+        A format of :data:`FORMATS`.
+    inputs : sequence of path or glob pattern
+        The format's inputs (:func:`read_frame`).
+    **options
+        The format's reader options (:func:`read_frame`).
 
     Yields
     ------
@@ -1573,6 +1610,22 @@ def read_snapshot(path):
     schema's one reader). Its ``contacts`` are particle-particle index pairs; the other
     arrays (``axial_strain``, ``volumetric_strain``, ``q``, ``walls``, ...) are attached as
     the attribute ``meta`` (a dict, scalars as Python numbers).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The snapshot ``.npz``.
+
+    Returns
+    -------
+    ContactNetwork
+        Positions (N, 2) in m, radii (N,) in m, contacts (M, 2), forces (M,) in N where
+        the snapshot has them; ``meta`` as above.
+
+    Raises
+    ------
+    InputError
+        A missing, unreadable or malformed snapshot.
     """
     data = read_snapshot_arrays(path)
     kw = {k: data[k] for k in ("normal_force", "shear_force", "cell") if k in data}
@@ -1644,6 +1697,23 @@ def read_network(*, particles=None, contacts=None, lammps_dump=None, lammps_cont
     ``rigidlibrary`` format ``rigidlibrary`` of :func:`read_frame` (a folder of several
     frames needs ``frame`` or ``step``), ``snapshot`` :func:`read_snapshot`; their errors
     are theirs.
+
+    Parameters
+    ----------
+    particles, contacts : path, optional
+        CSV files ``id,x,y,radius`` and ``i,j[,normal_force,shear_force]``, together.
+    lammps_dump : path, optional
+        A LAMMPS text dump of atoms.
+    lammps_contacts : path, optional
+        With ``lammps_dump``: a LAMMPS local dump of the contacts.
+    rigidlibrary : path, optional
+        A RigidLibrary data folder.
+    snapshot : path, optional
+        A mesoloop snapshot ``.npz``.
+    periodic : (float, float), optional
+        Periodic cell lengths (LX, LY) of CSV input.
+    frame, step : int, optional
+        The frame of a RigidLibrary folder of several (0-based, or by its step).
 
     Returns
     -------
