@@ -88,6 +88,25 @@ def _progress_option(func):
                         help="Progress bars on stderr (a line every 30 s into a file).")(func)
 
 
+def _measures_option(func):
+    """``--measures``: which measures of each snapshot go into indexes.csv."""
+    return click.option("--measures", default=None, metavar="LIST",
+                        help="Measures of each snapshot, comma separated: loops, rigidity, "
+                             "chains, transitions, or all (analysis.measures; default: "
+                             "loops,chains,transitions, since the rigidity costs about a "
+                             "third of the loops' time again). The loops are always "
+                             "computed.")(func)
+
+
+def _measure_names(value):
+    """``--measures`` as the tuple of analysis.measures (None: not given)."""
+    if value is None:
+        return None
+    from ._measures import parse_measures
+
+    return parse_measures(value)
+
+
 def _jobs_options(func):
     """``--jobs`` and ``--dask``: where the analysis of many snapshots or images runs."""
     func = click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
@@ -199,16 +218,29 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
 @click.option("--allow-crossings", is_flag=True,
               help="Trace a network whose branches cross and list the crossings in "
                    "summary.json instead of refusing it.")
-def network(out, allow_crossings, **inputs):
+@click.option("--measures", default="loops", show_default=True, metavar="LIST",
+              help="Also: chains (OUT/chains.csv, needs contact forces), rigidity "
+                   "(OUT/rigidity.json, the rigid skeleton's loops in summary.json); comma "
+                   "separated, or all but transitions (which need two frames).")
+def network(out, allow_crossings, measures, **inputs):
     """Exact contact loops of a contact network (faces of the planar contact graph)."""
+    from ._measures import network_measures, parse_measures
     from .network import find_loops
     from .network.summary import write_network_results
 
+    names = parse_measures(measures)
+    if measures.strip() == "all":  # one frame: every measure that one frame has
+        names = tuple(m for m in names if m != "transitions")
     net = _load_network(**inputs)
     loops = find_loops(net, allow_crossings=allow_crossings)
-    s = write_network_results(out, net, loops, allow_crossings=allow_crossings,
+    # every measure is computed before anything is written
+    summary_extra, write_extra = network_measures(net, names)
+    s = write_network_results(out, net, loops, measures=summary_extra,
+                              allow_crossings=allow_crossings,
                               **{k: (list(v) if isinstance(v, tuple) else v)
                                  for k, v in inputs.items() if v not in (None, False, ())})
+    for line in write_extra(out):
+        click.echo(line)
     eu = s["euler"]
     nf = s["number_fraction"]
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
@@ -278,17 +310,22 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               show_default=True, help="Most varimax sweeps (SPSS's default is 25).")
 @click.option("--tol", type=float, default=AnalysisConfig.varimax_tol, show_default=True,
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
+@click.option("--columns", default=None, metavar="LIST",
+              help="Variables of the Pearson matrix, PCA and regression, comma separated "
+                   "(default: the eight indexes), e.g. omega_3,A_3,n_chains,"
+                   "rigid_particle_fraction.")
 def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components,
-              min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol):
+              min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol, columns):
     """Pearson matrix, PCA with varimax, component scores and regressions of TABLE.
 
     TABLE is a CSV with columns omega_3, omega_4, omega_5, omega_6+, A_3, A_4, A_5, A_6+
-    (fractions or percent) and any of axial_strain, volumetric_strain, q; other columns
-    are ignored. Nothing is written unless the whole analysis succeeds.
+    (fractions or percent), or the columns of --columns, and any of axial_strain,
+    volumetric_strain, q; other columns are ignored. Nothing is written unless the whole
+    analysis succeeds.
     """
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
-    data = read_index_table(table, method=method)
+    data = read_index_table(table, method=method, columns=columns)
     data = select_rows(data, min_axial_strain=min_axial_strain,
                        max_axial_strain=max_axial_strain)
     result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
@@ -299,7 +336,8 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
                    min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
                    components=components, min_eigenvalue=min_eigenvalue,
                    cumulative_pct=cumulative_pct, strain_percent=strain_percent,
-                   max_iter=max_iter, tol=tol)
+                   max_iter=max_iter, tol=tol,
+                   **({"columns": list(data.indexes.columns)} if columns else {}))
     p = result.pca
     click.echo(f"{data.n_rows} rows; {p.n_components} components ({p.rule}), "
                f"{p.cumulative_pct[p.n_components - 1]:.3f} % of the variance")
@@ -316,6 +354,25 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 # ---------------------------------------------------------------------------------------
 # image
 # ---------------------------------------------------------------------------------------
+
+def _image_summary_line(row, invert):
+    """One line per image: its loops by type, and which lines were used; never 'nan%'."""
+    from .rundir import LOOP_TYPES, NUMBER_COLUMNS
+
+    lines = row.get("_lines", "")
+    if row.get("_fallback"):
+        lines += "; taking the dark lines found none"
+    small = f" (+{row['n_small']} under 3 sides)" if row.get("n_small") else ""
+    if row["n_loops"] == 0:
+        hint = ("the line colour (--lines red, --lines '#rrggbb', --lines colormap or "
+                "--lines auto)")
+        if invert is None:
+            hint += " or the polarity (--invert / --no-invert)"
+        return (f"{row['stem']}: no loops found{small} (lines: {lines}); try {hint}")
+    return (f"{row['stem']}: {row['n_loops']} loops{small} ({row['sides_definition']} "
+            f"sides; lines: {lines}): " + ", ".join(
+                f"{t} {100 * row[c]:.1f}%" for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
+
 
 @main.command("image")
 @click.argument("images", nargs=-1, required=True)
@@ -343,9 +400,27 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 @click.option("--flatten", type=int, default=None, metavar="PX",
               help="Even out uneven illumination first (background window in pixels, "
                    "more than twice the line width).")
-@click.option("--truth", type=click.Path(exists=True),
+@click.option("--lines", "line_colour", default=None, metavar="COLOUR",
+              help="Take the lines by their colour: a name (red, tab:blue, ...), #rrggbb, "
+                   "'colormap' (any saturated colour on grey or white) or 'auto' (the "
+                   "colour whose pixels form the largest network of straight lines). "
+                   "Default: by darkness, then 'auto' where that finds no loop.")
+@click.option("--tolerance", type=float, default=None, metavar="DEG",
+              help="Hue tolerance of --lines COLOUR in degrees (default 30).")
+@click.option("--max-gap", type=float, default=None, metavar="PX",
+              help="Longest gap bridged in lines taken by colour (default 4 line widths).")
+@click.option("--crop", default=None, metavar="X0,Y0,X1,Y1",
+              help="Only lines inside this box of pixels count (a figure's frame, axes "
+                   "and margins left out). Lines taken by colour are cropped to the "
+                   "network's own box by default.")
+@click.option("--truth", default=None,
               help="Contact data of the image (a snapshot .npz, or a folder with "
-                   "<stem>.npz): adds evaluation.json/csv and corner scores.")
+                   "<stem>.npz; with --truth-format, that format's input, e.g. a PeGS2 "
+                   "*_contacts.mat): adds evaluation.json/csv and corner scores.")
+@click.option("--truth-format", default=None,
+              help="Format of --truth (any of 'mesoloop formats', e.g. pegs): loop counts "
+                   "are compared, and per loop through a similarity transform fitted "
+                   "from the particle centres at the image's junctions.")
 @click.option("--truth-px-per-m", type=float, default=None,
               help="Scale the image was rendered at (as for 'mesoloop render'); not needed "
                    "for images that mesoloop wrote, which hold their pixel mapping.")
@@ -358,37 +433,75 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 @_progress_option
 @_jobs_options
 def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_border,
-              min_area, probe, flatten, truth, truth_px_per_m, truth_px_per_diameter,
-              truth_margin, progress, jobs, dask_address):
+              min_area, probe, flatten, line_colour, tolerance, max_gap, crop, truth,
+              truth_format, truth_px_per_m, truth_px_per_diameter, truth_margin, progress,
+              jobs, dask_address):
     """Contact loops of contact-network IMAGES (files or glob patterns) by the Q-Y technique.
 
     A bad image gets one error line and is skipped; the exit code is 2 if any failed.
     """
     from .image.output import process_images
 
+    from .image.colour import parse_lines
+
     truth_fn = None
+    colour_opts = {}
+    if line_colour is not None:
+        parse_lines(line_colour)  # a bad colour is one error line before any image
+        colour_opts["colour"] = line_colour
+    if tolerance is not None:
+        colour_opts["tolerance"] = tolerance
+    if max_gap is not None:
+        if not max_gap > 0:
+            raise InputError(f"--max-gap must be a positive number of pixels, not "
+                             f"{max_gap:g}", "--max-gap")
+        colour_opts["max_gap"] = max_gap
+    if crop is not None:
+        try:
+            colour_opts["crop"] = tuple(int(v) for v in crop.split(","))
+        except ValueError:
+            colour_opts["crop"] = None
+        if colour_opts["crop"] is None or len(colour_opts["crop"]) != 4:
+            raise InputError(f"--crop needs four whole numbers X0,Y0,X1,Y1, not {crop!r}",
+                             "--crop")
     if truth is not None:
         import functools
 
-        from .image.evaluate import truth_from_snapshot
+        from .image.evaluate import truth_from_registry, truth_from_snapshot
 
         # a partial of a module-level function: picklable for --jobs and --dask
-        truth_fn = functools.partial(truth_from_snapshot, truth, px_per_m=truth_px_per_m,
-                                     px_per_diameter=truth_px_per_diameter,
-                                     margin_px=truth_margin)
+        if truth_format is not None:
+            from .network.formats import format_names
+
+            if truth_format.lower() not in format_names():
+                raise InputError(f"unknown format {truth_format!r}; the formats are "
+                                 f"{', '.join(format_names())}", "--truth-format")
+            truth_fn = functools.partial(truth_from_registry, truth, fmt=truth_format,
+                                         px_per_m=truth_px_per_m,
+                                         px_per_diameter=truth_px_per_diameter,
+                                         margin_px=truth_margin)
+        else:
+            from pathlib import Path
+
+            if not Path(truth).exists():
+                raise InputError(f"{truth}: no such file or folder", "--truth")
+            truth_fn = functools.partial(truth_from_snapshot, truth,
+                                         px_per_m=truth_px_per_m,
+                                         px_per_diameter=truth_px_per_diameter,
+                                         margin_px=truth_margin)
+    elif truth_format is not None:
+        raise InputError("--truth-format names the format of --truth, which is not given",
+                         "--truth-format")
 
     lines = "auto" if invert is None else ("light" if invert else "dark")
     rows, failures = process_images(
         images, out, truth=truth_fn, steps=steps, compare=compare,
         include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
         dask=dask_address, as_frame=False, lines=lines,
-        min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten)
-    from .rundir import LOOP_TYPES, NUMBER_COLUMNS
-
+        min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten,
+        **colour_opts)
     for row in rows:
-        click.echo(f"{row['stem']}: {row['n_loops']} loops ({row['sides_definition']} "
-                   "sides): " + ", ".join(f"{t} {100 * row[c]:.1f}%"
-                                          for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
+        click.echo(_image_summary_line(row, invert))
     if rows:
         click.echo(f"wrote {len(rows)} image(s) to {out} (indexes.csv)")
     if failures:
@@ -612,11 +725,12 @@ def export_cmd(sources, out, fmt):
 @click.option("--line-width", type=float, default=None,
               help="Line width of the images in pixels (analysis.line_width; default "
                    f"{AnalysisConfig.line_width:g}).")
+@_measures_option
 @_analysis_options
 @_jobs_options
 @_progress_option
 def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
-            config_file, sets, jobs, dask_address, progress):
+            measures, config_file, sets, jobs, dask_address, progress):
     """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv), or of every
     frame of --format FMT INPUT... (writes OUT/indexes.csv; then mesoloop report OUT).
 
@@ -628,7 +742,8 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 
     options = {"--images": ("images", images),
                "--px-per-diameter": ("px_per_diameter", px_per_diameter),
-               "--line-width": ("line_width", line_width)}
+               "--line-width": ("line_width", line_width),
+               "--measures": ("measures", _measure_names(measures))}
     if fmt is not None:
         from .network.formats import parse_options
         from .series import analyse_series
@@ -711,10 +826,12 @@ def report(run, method, max_axial_strain, components, no_stats, config_file, set
                    "graph_junctions).")
 @click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
               help="Run directory (new or empty, or the run to resume).")
+@_measures_option
 @_jobs_options
 @_progress_option
 def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
-            start_from, max_steps, resume, images, method, out, jobs, dask_address, progress):
+            start_from, max_steps, resume, images, method, out, measures, jobs, dask_address,
+            progress):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
     from .config import read_analysis
     from .pipeline import run_study
@@ -724,7 +841,8 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
                          sets, start_from)
     # judged before the simulation starts: a bad value costs no run
     analysis = _analysis(read_analysis(out) if resume else None, config_file, sets,
-                         **{"--images": ("images", images), "--method": ("method", method)})
+                         **{"--images": ("images", images), "--method": ("method", method),
+                            "--measures": ("measures", _measure_names(measures))})
     res = run_study(config, out, resume=resume, analysis=analysis, progress=progress,
                     engine=engine, jobs=jobs, dask=dask_address,
                     start_from=start_from, max_steps=max_steps, echo=click.echo)

@@ -72,7 +72,8 @@ _MACRO = rundir.MACRO_COLUMNS
 def analyse_snapshot(path, *, images=AnalysisConfig.images,
                      px_per_diameter=AnalysisConfig.px_per_diameter,
                      line_width=AnalysisConfig.line_width, min_area=AnalysisConfig.min_area,
-                     probe=AnalysisConfig.probe, loops_dir=None, images_dir=None, scalars=()):
+                     probe=AnalysisConfig.probe, loops_dir=None, images_dir=None, scalars=(),
+                     measures=(rundir.LOOPS,), friction=None):
     """Loops and indexes of one snapshot, by every method.
 
     Parameters
@@ -91,12 +92,19 @@ def analyse_snapshot(path, *, images=AnalysisConfig.images,
     scalars : sequence of str
         Further scalars of the snapshot copied into its rows after the macro columns
         (e.g. ``step``, ``time`` for a series of the user's frames); NaN where absent.
+    measures : sequence of str
+        Measures of :data:`mesoloop.rundir.MEASURES` whose columns the rows get after the
+        indexes (``rigidity``, ``chains``; ``transitions`` needs the snapshot before and is
+        added by :func:`analyse_run`).
+    friction : float, optional
+        Coulomb coefficient of the contacts, for the rigidity's sliding test.
 
     Returns
     -------
     list of dict
         One row per method: ``snapshot, method`` and the snapshot's macro scalars, network
-        counts, ``n_loops, n_small, omega_3 .. omega_6+, A_3 .. A_6+``.
+        counts, ``n_loops, n_small, omega_3 .. omega_6+, A_3 .. A_6+``, then the columns
+        of the measures.
     """
     from .network import read_snapshot
 
@@ -104,13 +112,15 @@ def analyse_snapshot(path, *, images=AnalysisConfig.images,
     return analyse_network(read_snapshot(path), path.stem, images=images,
                            px_per_diameter=px_per_diameter, line_width=line_width,
                            min_area=min_area, probe=probe, loops_dir=loops_dir,
-                           images_dir=images_dir, scalars=scalars)
+                           images_dir=images_dir, scalars=scalars, measures=measures,
+                           friction=friction)
 
 
 def analyse_network(net, stem, *, images=AnalysisConfig.images,
                     px_per_diameter=AnalysisConfig.px_per_diameter,
                     line_width=AnalysisConfig.line_width, min_area=AnalysisConfig.min_area,
-                    probe=AnalysisConfig.probe, loops_dir=None, images_dir=None, scalars=()):
+                    probe=AnalysisConfig.probe, loops_dir=None, images_dir=None, scalars=(),
+                    measures=(rundir.LOOPS,), friction=None):
     """Loops and indexes of one network by every method.
 
     Parameters
@@ -120,6 +130,8 @@ def analyse_network(net, stem, *, images=AnalysisConfig.images,
     stem : str
         Names the rows (column ``snapshot``) and the files written.
     images, px_per_diameter, line_width, min_area, probe, loops_dir, images_dir, scalars
+        As for :func:`analyse_snapshot`.
+    measures, friction
         As for :func:`analyse_snapshot`.
 
     Returns
@@ -144,11 +156,15 @@ def analyse_network(net, stem, *, images=AnalysisConfig.images,
                 n_rattlers=net.n_rattlers, coordination_number=net.coordination_number,
                 mechanical_coordination_number=net.mechanical_coordination_number,
                 euler_holds=eu["holds"])
+    from ._measures import snapshot_columns
+
+    extra = snapshot_columns(net, measures, friction)
     rows = []
     for method, sides in ((rundir.GRAPH, loops.sides),
                           (rundir.GRAPH_JUNCTIONS, loops.junction_sides)):
         rows.append({**base, "method": method, **index_columns(loop_indexes(sides,
-                                                                            loops.area))})
+                                                                            loops.area)),
+                     **extra})
     if loops_dir is not None:
         write_columns(Path(loops_dir) / f"{stem}_{rundir.GRAPH}.csv", loops.columns())
     if images:
@@ -170,7 +186,7 @@ def analyse_network(net, stem, *, images=AnalysisConfig.images,
         area = t["area"].to_numpy(dtype=float)
         for method, col in ((rundir.IMAGE, "junction_sides"), (rundir.IMAGE_BENDS, "sides")):
             ix = loop_indexes(t[col].to_numpy(), area, include=keep)
-            rows.append({**base, "method": method, **index_columns(ix)})
+            rows.append({**base, "method": method, **index_columns(ix), **extra})
         if loops_dir is not None:
             write_csv(Path(loops_dir) / f"{stem}_{rundir.IMAGE}.csv", t)
     return rows
@@ -207,7 +223,9 @@ def _analyse_task(run, path, params):
                                 min_area=params["min_area"], probe=params["probe"],
                                 loops_dir=run / rundir.LOOPS_DIR,
                                 images_dir=run / rundir.IMAGES_DIR if params["images"]
-                                else None, scalars=params.get("scalars", ()))
+                                else None, scalars=params.get("scalars", ()),
+                                measures=params.get("measures", (rundir.LOOPS,)),
+                                friction=params.get("friction"))
     except InputError as exc:
         return path.name, None, str(exc)
     write_json(rundir.rows_path(run, path.stem), {"parameters": params,
@@ -249,7 +267,7 @@ def _run_tasks(work, jobs, dask, progress):
 
 def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
                 line_width=None, progress=False, jobs=None, dask=None, scalars=(),
-                provenance_extra=None):
+                provenance_extra=None, measures=None):
     """Analyse every snapshot of a run and write ``RUN/indexes.csv``.
 
     The parameters used are recorded in ``RUN/config.toml`` (its ``[analysis]`` table).
@@ -260,7 +278,11 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
     analysis : mesoloop.config.AnalysisConfig, optional
         The parameters (default: the run's own, :func:`mesoloop.config.read_analysis`);
         this stage uses ``images``, ``px_per_diameter``, ``line_width``, ``min_area``,
-        ``probe`` and ``measures``.
+        ``probe`` and ``measures``: those of :data:`mesoloop.rundir.MEASURES` (the loops
+        always among them), each beside the loops adding its columns of
+        :data:`mesoloop.rundir.MEASURE_COLUMNS` (the transitions also write
+        ``RUN/transitions.csv``); the rigidity's sliding test uses the friction of the
+        run's ``config.toml`` where it has one.
     images : bool, optional
         Replaces ``analysis.images``: also render each snapshot and recognise its loops
         from the image.
@@ -278,6 +300,8 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
         user's frames adds ``step`` and ``time``).
     provenance_extra : dict, optional
         More to record in ``indexes.json`` (what the snapshots were made from).
+    measures : str or sequence of str, optional
+        Replaces ``analysis.measures`` (a comma-separated string, ``"all"``, or names).
 
     Returns
     -------
@@ -296,14 +320,21 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
+    from ._measures import parse_measures, run_friction
+
     analysis = analysis_with(read_analysis(run) if analysis is None else analysis,
                              images=images, px_per_diameter=px_per_diameter,
-                             line_width=line_width)
+                             line_width=line_width,
+                             measures=None if measures is None else
+                             parse_measures(measures, "measures="))
+    measures = parse_measures(analysis.measures)  # in their order, the loops first
     params = {"images": analysis.images, "px_per_diameter": analysis.px_per_diameter,
               "line_width": analysis.line_width, "min_area": analysis.min_area,
-              "probe": analysis.probe, "measures": list(analysis.measures)}
+              "probe": analysis.probe, "measures": list(measures)}
     if scalars:
         params["scalars"] = list(scalars)
+    if rundir.RIGIDITY in measures:
+        params["friction"] = run_friction(run)
     with rundir.RunLock(run, "analyse"):
         t_start = time.perf_counter()
         rundir.clean_parts(run)
@@ -322,6 +353,14 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
                              f"{'; ...' if len(names) > 3 else ''}); the others are analysed; "
                              "indexes.csv is written once every snapshot is", run)
         rows = [row for p in paths for row in work.results[p.name]]
+        if rundir.TRANSITIONS in measures:
+            from ._measures import transition_columns
+
+            strains = [work.results[p.name][0]["axial_strain"] for p in paths]
+            tr, pairs = transition_columns(run, paths, strains)
+            rows = [{**row, **tr[row["snapshot"]]} for row in rows]
+            write_csv(run / rundir.TRANSITIONS_FILE,
+                      pd.DataFrame(pairs, columns=list(rundir.TRANSITIONS_FILE_COLUMNS)))
         table = pd.DataFrame(rows)
         first = ["snapshot", "method", *_MACRO, *scalars]
         table = table[first + [c for c in table.columns if c not in first]]
@@ -425,7 +464,7 @@ class StudyResult:
 
 def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=None,
               method=None, progress=False, engine=None, jobs=None, dask=None, start_from=None,
-              max_steps=None, engine_options=None, echo=None):
+              max_steps=None, engine_options=None, echo=None, measures=None):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
 
     What ``mesoloop run`` does, stage by stage, on one run directory (held locked
@@ -460,6 +499,8 @@ def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=
     engine_options : dict, optional
     echo : callable, optional
         Receives one line per finished stage.
+    measures : str or sequence of str, optional
+        The measures of the snapshots (:func:`analyse_run`).
 
     Returns
     -------
@@ -488,6 +529,11 @@ def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=
     with rundir.RunLock(run, "run"):
         analysis = analysis_with(read_analysis(run) if analysis is None else analysis,
                                  images=images, method=method)
+        if measures is not None:
+            from ._measures import parse_measures
+
+            analysis = analysis_with(analysis, measures=parse_measures(measures,
+                                                                       "measures="))
         out.indexes = analyse_run(run, analysis=analysis, progress=progress, jobs=jobs,
                                   dask=dask)
         echo(f"loops of {out.indexes['snapshot'].nunique()} snapshots: wrote "

@@ -10,7 +10,7 @@ Physics
   contact point, kept as a scalar in the contact frame (so it turns with the frame), limited
   to ``mu * Fn`` (Coulomb). The contact point is at the middle of the overlap, so the lever
   arms are R - overlap/2 (disk-disk) and R - overlap (disk-wall).
-- Local non-viscous damping F_d = -alpha |F| sign(v) on x, y and the rotation.
+- Local non-viscous damping F_d = -alpha ``|F|`` sign(v) on x, y and the rotation.
 - Leapfrog (PFC's centred differences). The time step is
   ``dt = safety_factor * sqrt(m_min / k_max)``: m_min the lightest disk and k_max the
   largest normal stiffness any contact can have (2 E* t, a wall contact, in the
@@ -84,6 +84,15 @@ def check_disks(position, radius, walls):
 
     Every engine takes its geometry through this one check (shapes, finiteness, positive
     radii, ordered walls, centres inside).
+
+    Parameters
+    ----------
+    position : (N, 2) array_like
+        Disk centres (m).
+    radius : (N,) array_like
+        Disk radii (m), positive.
+    walls : (4,) array_like
+        ``x_left, x_right, y_bottom, y_top`` (m), left below right, bottom below top.
 
     Returns
     -------
@@ -211,7 +220,6 @@ class DEMSystem(Engine):
                          else np.array(velocity, dtype=np.float64, order="C").reshape(n, 2))
         self.omega = np.zeros(n) if omega is None else np.array(omega, dtype=np.float64).reshape(n)
         self.walls = wl
-        self.wall_velocity = np.zeros(4)
         self.thickness = prm.thickness
         self.mass = prm.density * math.pi * rad**2 * prm.thickness
         self.inertia = 0.5 * self.mass * rad**2
@@ -231,12 +239,7 @@ class DEMSystem(Engine):
         self.critical_dt = tc
         self.dt = dt
         self.skin = skin
-        self.wall_mode = np.zeros(4, np.int64)
-        self.wall_target = np.zeros(4)
-        self.wall_integral_steps = np.zeros(4)
-        self.wall_integral_velocity = np.zeros(4)
-        self.wall_force = np.zeros(4)
-        self.wall_stiffness = np.zeros(4)
+        self._init_walls()
         self.wall_shear = np.zeros((n, 4))
         if parallel is None:
             parallel = {"auto": n >= PARALLEL_MIN, "yes": True, "no": False}[prm.threads]
@@ -254,7 +257,13 @@ class DEMSystem(Engine):
 
     # ------------------------------------------------------------------ walls
     def set_radius(self, radius):
-        """Give the disks new radii (masses stay); the lists are rebuilt before the next step."""
+        """Give the disks new radii (masses stay); the lists are rebuilt before the next step.
+
+        Parameters
+        ----------
+        radius : (N,) array_like
+            The new radii (m).
+        """
         self.radius = np.array(radius, dtype=np.float64)
         self.needs_rebuild = True
 
@@ -486,6 +495,12 @@ class DEMSystem(Engine):
         ----------
         friction : float, optional
             Coulomb limit used to clip the stored shear forces (default: the system's).
+
+        Returns
+        -------
+        Measurement
+            Contacts, forces (N per unit thickness), wall stresses (Pa), the Love stress
+            and the unbalanced-force ratio of the state.
         """
         mu = self.friction if friction is None else float(friction)
         if self.needs_rebuild:
@@ -512,14 +527,33 @@ class DEMSystem(Engine):
                 "needs_rebuild", "parallel", "fire_max_dt", "fire_wall_mass")
 
     def state_dict(self):
-        """Everything the future of the run depends on, as a dict of numpy arrays."""
+        """Everything the future of the run depends on, as a dict of numpy arrays.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``a_<name>`` for the arrays (positions, velocities, shear springs, walls, ...)
+            and ``s_<name>`` for the scalars (0-d arrays); :meth:`from_state_dict` takes it
+            back.
+        """
         out = {f"a_{k}": np.array(getattr(self, k)) for k in self._ARRAYS}
         out.update({f"s_{k}": np.array(getattr(self, k)) for k in self._SCALARS})
         return out
 
     @classmethod
     def from_state_dict(cls, state):
-        """The system :meth:`state_dict` was taken from, exactly."""
+        """The system :meth:`state_dict` was taken from, exactly.
+
+        Parameters
+        ----------
+        state : dict of str to ndarray
+            A :meth:`state_dict` (e.g. read back from a checkpoint).
+
+        Returns
+        -------
+        DEMSystem
+            Its arrays copies of those in ``state``.
+        """
         self = cls.__new__(cls)
         # absent from the states of versions before FIRE: a relaxation not started
         state = {"a_fire": np.zeros(K.FIRE_SIZE), "s_fire_max_dt": np.array(
