@@ -136,7 +136,8 @@ def colour_classes(rgb, *, min_fraction=0.002):
     rgb : ndarray of uint8, shape (H, W, 3)
         The image (subsampled to about 250,000 pixels for the count).
     min_fraction : float, optional
-        Smallest share of the saturated pixels that makes a class.
+        Smallest share of the image's pixels, saturated and in the window, that makes a
+        class.
 
     Returns
     -------
