@@ -6,7 +6,9 @@ default). On 2 cores shared with other work the engine ran at 805 steps/s on Ope
 against 511 on TBB (10,000 disks), and TBB's workers once fell to 12 steps/s after
 contention and spun at exit; so mesoloop puts OpenMP first, before TBB (numba falls back to
 the next layer where one is missing). Nothing is changed on import: :func:`prefer_openmp`
-is called by the code about to run threaded kernels (the DEM engine), and a user's own
+is called by the code about to run threaded kernels (the DEM engine, and
+:func:`mesoloop.network.find_loops` and the crossing tests of
+:mod:`mesoloop.network.planarity`; the image kernels are serial), and a user's own
 choice (``NUMBA_THREADING_LAYER``, ``NUMBA_THREADING_LAYER_PRIORITY``, or the same set in
 ``numba.config`` before) wins.
 """

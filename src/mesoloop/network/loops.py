@@ -4,6 +4,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _threads
 from ..errors import InputError
 from ..indexes import loop_types
 from . import _kernels, planarity
@@ -185,6 +186,8 @@ def find_loops(network, allow_crossings=False):
     crossing is found by :func:`mesoloop.network.planarity.find_crossings`.
     :func:`euler_check` tests the count of loops.
     """
+    # the face tracing and the crossing checks run threaded kernels
+    _threads.prefer_openmp()
     mask = network.backbone_contacts
     if len(mask) >= 2**30:
         raise InputError(f"{len(mask)} contacts: at most 2**30 are supported", network.source)

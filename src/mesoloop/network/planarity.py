@@ -28,6 +28,8 @@ from fractions import Fraction
 import numpy as np
 from numba import njit, prange
 
+from .. import _threads
+
 __all__ = ["crossing_ids", "crossing_message", "crossings_of_faces", "find_crossings"]
 
 _EPS = 2.0**-53
@@ -466,6 +468,7 @@ def find_crossings(network):
     (see the module's notes). The cost is about linear in the number of contacts for
     branches of comparable lengths.
     """
+    _threads.prefer_openmp()  # the binned pair tests run threaded kernels
     empty = np.zeros((0, 2), dtype=np.int64)
     if network.n_contacts < 2:
         return empty
@@ -826,6 +829,7 @@ def crossings_of_faces(network, mask, edges, fstart, fvert, fxy, area, perim, co
         As :func:`find_crossings`: pairs of contact indices (rows of
         ``network.contacts``); empty for a network that is planar as drawn.
     """
+    _threads.prefer_openmp()  # the face checks run threaded kernels
     if _certified(network, mask, edges, fstart, fvert, fxy, area, perim, contractible):
         return np.zeros((0, 2), dtype=np.int64)
     return find_crossings(network)
