@@ -320,18 +320,8 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     contact between two of its particles belongs to it.
     """
     n, m = network.n_particles, network.n_contacts
-    src = network.source
-    if rattlers not in ("keep", "remove"):
-        raise InputError(f"rattlers must be 'keep' or 'remove', got {rattlers!r}", src)
-    if walls not in ("ignore", "fixed"):
-        raise InputError(f"walls must be 'ignore' or 'fixed', got {walls!r}", src)
-    if friction is not None and not (np.isfinite(friction) and friction >= 0):
-        raise InputError(f"friction must be a number >= 0, got {friction!r}", src)
-    if not (np.isfinite(sliding_tolerance) and 0 <= sliding_tolerance < 1):
-        raise InputError(f"sliding_tolerance must be in [0, 1), got {sliding_tolerance!r}",
-                         src)
-    if int(min_particles) != min_particles or min_particles < 2:
-        raise InputError(f"min_particles must be an integer >= 2, got {min_particles!r}", src)
+    _check_options(network.source, rattlers, walls, friction, sliding_tolerance,
+                   min_particles)
     k, l = (3, 3) if frictional else (2, 3)
 
     slide, how = _sliding(network, frictional, friction, sliding, sliding_tolerance)
@@ -349,30 +339,8 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     n_vertices = n
     constraint_edge = np.ones(len(eu), dtype=bool)  # edges that are constraints of the data
     if walls == "fixed":
-        wall_particles = _wall_contacts(network, counted)
-        n_wall = len(wall_particles)
-        if k == l:
-            # the walls: one body of l = k degrees of freedom, one vertex of the game
-            gu, gv = wall_particles, np.full(n_wall, n)
-            n_vertices = n + 1
-            frame = 0
-        else:
-            # A body of 3 degrees of freedom in the bar-joint game: two anchor joints A, B
-            # and one joint a wall contact, each braced to A and B; bars to distinct joints
-            # keep two wall contacts of one disk apart.
-            a, b = n, n + 1
-            g = n + 2 + np.arange(n_wall)
-            gu = np.concatenate([[a], g, g, wall_particles])
-            gv = np.concatenate([[b], np.full(n_wall, a), np.full(n_wall, b), g])
-            n_vertices = n + 2 + n_wall
-            frame = 1 + 2 * n_wall
-        # the frame's bars go first: they are independent, and never counted below
-        eu = np.concatenate([gu[:frame], eu, gu[frame:]])
-        ev = np.concatenate([gv[:frame], ev, gv[frame:]])
-        contact_of_edge = np.concatenate([np.full(frame, -1), contact_of_edge,
-                                          np.full(n_wall, -1)])
-        constraint_edge = np.concatenate([np.zeros(frame, bool), constraint_edge,
-                                          np.ones(n_wall, bool)])
+        eu, ev, contact_of_edge, constraint_edge, n_vertices = _add_walls(
+            network, counted, k, l, eu, ev, contact_of_edge, constraint_edge)
     eu = np.ascontiguousarray(eu, dtype=np.int64)
     ev = np.ascontiguousarray(ev, dtype=np.int64)
 
@@ -383,7 +351,73 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     result = _assemble(network, edge_label, n_found, contact_of_edge, eu, ev, n,
                        int(min_particles), slide if frictional else np.zeros(m, bool),
                        constraints)
-    conventions = {
+    return RigidClusters(
+        floppy_modes=n_dof - n_independent,
+        n_dof=n_dof,
+        n_constraints=int(constraint_edge.sum()),
+        n_independent=n_independent,
+        n_particles_counted=int(counted.sum()),
+        n_contacts_counted=int(kept.sum()),
+        ids=network.ids,
+        conventions=_conventions(network, frictional, k, l, how, friction,
+                                 sliding_tolerance, rattlers, walls, min_particles),
+        **result,
+    )
+
+
+def _check_options(src, rattlers, walls, friction, sliding_tolerance, min_particles):
+    """Raise InputError for an option of :func:`rigid_clusters` out of its range."""
+    if rattlers not in ("keep", "remove"):
+        raise InputError(f"rattlers must be 'keep' or 'remove', got {rattlers!r}", src)
+    if walls not in ("ignore", "fixed"):
+        raise InputError(f"walls must be 'ignore' or 'fixed', got {walls!r}", src)
+    if friction is not None and not (np.isfinite(friction) and friction >= 0):
+        raise InputError(f"friction must be a number >= 0, got {friction!r}", src)
+    if not (np.isfinite(sliding_tolerance) and 0 <= sliding_tolerance < 1):
+        raise InputError(f"sliding_tolerance must be in [0, 1), got {sliding_tolerance!r}",
+                         src)
+    if int(min_particles) != min_particles or min_particles < 2:
+        raise InputError(f"min_particles must be an integer >= 2, got {min_particles!r}", src)
+
+
+def _add_walls(network, counted, k, l, eu, ev, contact_of_edge, constraint_edge):
+    """The game's edges with the fixed walls added: one body, 1 constraint a wall contact.
+
+    Returns the edge ends, the contact of each edge (-1 for the walls' own), which edges
+    are constraints of the data, and the number of vertices of the game.
+    """
+    n = network.n_particles
+    wall_particles = _wall_contacts(network, counted)
+    n_wall = len(wall_particles)
+    if k == l:
+        # the walls: one body of l = k degrees of freedom, one vertex of the game
+        gu, gv = wall_particles, np.full(n_wall, n)
+        n_vertices = n + 1
+        frame = 0
+    else:
+        # A body of 3 degrees of freedom in the bar-joint game: two anchor joints A, B
+        # and one joint a wall contact, each braced to A and B; bars to distinct joints
+        # keep two wall contacts of one disk apart.
+        a, b = n, n + 1
+        g = n + 2 + np.arange(n_wall)
+        gu = np.concatenate([[a], g, g, wall_particles])
+        gv = np.concatenate([[b], np.full(n_wall, a), np.full(n_wall, b), g])
+        n_vertices = n + 2 + n_wall
+        frame = 1 + 2 * n_wall
+    # the frame's bars go first: they are independent, and never counted below
+    eu = np.concatenate([gu[:frame], eu, gu[frame:]])
+    ev = np.concatenate([gv[:frame], ev, gv[frame:]])
+    contact_of_edge = np.concatenate([np.full(frame, -1), contact_of_edge,
+                                      np.full(n_wall, -1)])
+    constraint_edge = np.concatenate([np.zeros(frame, bool), constraint_edge,
+                                      np.ones(n_wall, bool)])
+    return eu, ev, contact_of_edge, constraint_edge, n_vertices
+
+
+def _conventions(network, frictional, k, l, how, friction, sliding_tolerance, rattlers,
+                 walls, min_particles):
+    """The choices behind a :class:`RigidClusters`, in words (its ``conventions``)."""
+    return {
         "game": f"({k},{l})",
         "frictional": bool(frictional),
         "dof_per_particle": k,
@@ -402,17 +436,6 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
                      if network.cell is not None else None),
         "spanning": _SPANNING_PERIODIC if network.cell is not None else _SPANNING_OPEN,
     }
-    return RigidClusters(
-        floppy_modes=n_dof - n_independent,
-        n_dof=n_dof,
-        n_constraints=int(constraint_edge.sum()),
-        n_independent=n_independent,
-        n_particles_counted=int(counted.sum()),
-        n_contacts_counted=int(kept.sum()),
-        ids=network.ids,
-        conventions=conventions,
-        **result,
-    )
 
 
 def _decompose(n, k, l, eu, ev):
