@@ -45,11 +45,25 @@ def synthetic_network(rows, cols, *, spacing=1.0, jitter=0.2, merge=0.3, bends=0
     -------
     ContactNetwork
     """
-    from scipy.spatial import Delaunay
-
     from .network import ContactNetwork
 
     rng = np.random.default_rng(seed)
+    pts, tri = _lattice_triangles(rows, cols, spacing, jitter, min_angle, rng)
+    e = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [0, 2]]]), axis=1)
+    key, cnt = np.unique(e[:, 0] * len(pts) + e[:, 1], return_counts=True)
+    edges = np.column_stack([key // len(pts), key % len(pts)])
+    alive = _merge_loops(pts, edges, cnt == 2, merge, bends, min_bend_angle, rng)
+    edges = edges[alive]
+    used = np.unique(edges)
+    remap = np.full(len(pts), -1)
+    remap[used] = np.arange(len(used))
+    return ContactNetwork(pts[used], np.full(len(used), spacing / 2), remap[edges])
+
+
+def _lattice_triangles(rows, cols, spacing, jitter, min_angle, rng):
+    """Jittered triangular lattice points (m) and their Delaunay triangles, slivers left out."""
+    from scipy.spatial import Delaunay
+
     jj, ii = np.mgrid[0:rows, 0:cols]
     x = (ii + 0.5 * (jj % 2)).ravel().astype(float)
     y = (jj * np.sqrt(3) / 2).ravel()
@@ -63,11 +77,11 @@ def synthetic_network(rows, cols, *, spacing=1.0, jitter=0.2, merge=0.3, bends=0
         v = a[:, (k + 2) % 3] - a[:, k]
         cosv = (u * v).sum(1) / np.hypot(*u.T) / np.hypot(*v.T)
         ok &= np.degrees(np.arccos(np.clip(cosv, -1, 1))) >= min_angle
-    tri = tri[ok]
-    e = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [0, 2]]]), axis=1)
-    key, cnt = np.unique(e[:, 0] * len(pts) + e[:, 1], return_counts=True)
-    edges = np.column_stack([key // len(pts), key % len(pts)])
-    interior = cnt == 2
+    return pts, tri[ok]
+
+
+def _merge_loops(pts, edges, interior, merge, bends, min_bend_angle, rng):
+    """Which edges stay after the random removals of :func:`synthetic_network`."""
     alive = np.ones(len(edges), bool)
     adj = [set() for _ in range(len(pts))]
     for k, (p, q) in enumerate(edges):
@@ -104,11 +118,7 @@ def synthetic_network(rows, cols, *, spacing=1.0, jitter=0.2, merge=0.3, bends=0
             alive[k] = False
             deg[p] -= 1
             deg[q] -= 1
-    edges = edges[alive]
-    used = np.unique(edges)
-    remap = np.full(len(pts), -1)
-    remap[used] = np.arange(len(used))
-    return ContactNetwork(pts[used], np.full(len(used), spacing / 2), remap[edges])
+    return alive
 
 
 def colour_lines(img):

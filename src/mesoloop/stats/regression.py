@@ -224,35 +224,12 @@ def _line(x, y):
     return slope, float(y.mean() - slope * x.mean())
 
 
-def regress(y, x, predictors=None, response="y", source=None):
-    """Ordinary least squares of ``y`` on ``x`` with an intercept (statsmodels OLS).
+def _checked_design(y, x, predictors, response, src):
+    """``y``, ``x``, the predictor names, the design matrix (a constant column first) and
+    the standard deviations of ``y`` and of each predictor.
 
-    Parameters
-    ----------
-    y : array_like, shape (n,)
-        The dependent variable (e.g. axial strain), in any unit; coefficients are in
-        that unit per unit of the predictor.
-    x : array_like, shape (n, k), or pandas.DataFrame
-        Predictors (e.g. component scores), without a constant column.
-    predictors : sequence of str, optional
-        Names of the columns of ``x`` (default: the DataFrame's columns, or F1 ... Fk).
-    response : str, optional
-        Name of ``y``.
-    source : str, optional
-        Name used in error messages.
-
-    Returns
-    -------
-    RegressionResult
-
-    Raises
-    ------
-    InputError
-        Shapes disagree, a value is not finite, ``y`` or a predictor is constant, the
-        predictors are linearly dependent, or ``n <= k + 1`` (no residual degree of
-        freedom).
+    Raises InputError where :func:`regress` cannot fit (see there).
     """
-    src = source if source is not None else response
     if isinstance(x, pd.DataFrame):
         names = [str(c) for c in x.columns] if predictors is None else list(predictors)
         xa = x.to_numpy(dtype="float64")
@@ -283,6 +260,40 @@ def regress(y, x, predictors=None, response="y", source=None):
     design = np.column_stack([np.ones(n), xa])
     if np.linalg.matrix_rank(design) < k + 1 or (sx <= 0).any():
         raise InputError("the predictors are constant or linearly dependent", source=src)
+    return ya, xa, names, design, sy, sx
+
+
+def regress(y, x, predictors=None, response="y", source=None):
+    """Ordinary least squares of ``y`` on ``x`` with an intercept (statsmodels OLS).
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        The dependent variable (e.g. axial strain), in any unit; coefficients are in
+        that unit per unit of the predictor.
+    x : array_like, shape (n, k), or pandas.DataFrame
+        Predictors (e.g. component scores), without a constant column.
+    predictors : sequence of str, optional
+        Names of the columns of ``x`` (default: the DataFrame's columns, or F1 ... Fk).
+    response : str, optional
+        Name of ``y``.
+    source : str, optional
+        Name used in error messages.
+
+    Returns
+    -------
+    RegressionResult
+
+    Raises
+    ------
+    InputError
+        Shapes disagree, a value is not finite, ``y`` or a predictor is constant, the
+        predictors are linearly dependent, or ``n <= k + 1`` (no residual degree of
+        freedom).
+    """
+    src = source if source is not None else response
+    ya, xa, names, design, sy, sx = _checked_design(y, x, predictors, response, src)
+    n = xa.shape[0]
 
     fit = sm.OLS(ya, design).fit()
     params = np.asarray(fit.params)
