@@ -703,14 +703,21 @@ def _outer_edges(fstart, fvert, bounded):
 
 
 @njit(cache=True)
+def _bin_span(qxy, k, x0, y0, h, nx, ny):
+    """The first and last bin (ix0, iy0, ix1, iy1) that segment ``k``'s box covers."""
+    ix0 = max(min(int((min(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
+    iy0 = max(min(int((min(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+    ix1 = max(min(int((max(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
+    iy1 = max(min(int((max(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+    return ix0, iy0, ix1, iy1
+
+
+@njit(cache=True)
 def _query_bins(qxy, x0, y0, h, nx, ny):
     """Query segments registered in every bin their bounding box covers (CSR)."""
     count = np.zeros(nx * ny + 1, dtype=np.int64)
     for k in range(len(qxy)):
-        ix0 = max(min(int((min(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy0 = max(min(int((min(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
-        ix1 = max(min(int((max(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy1 = max(min(int((max(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+        ix0, iy0, ix1, iy1 = _bin_span(qxy, k, x0, y0, h, nx, ny)
         for ix in range(ix0, ix1 + 1):
             for iy in range(iy0, iy1 + 1):
                 count[ix * ny + iy + 1] += 1
@@ -718,10 +725,7 @@ def _query_bins(qxy, x0, y0, h, nx, ny):
     fill = start[:-1].copy()
     member = np.empty(start[-1], dtype=np.int64)
     for k in range(len(qxy)):
-        ix0 = max(min(int((min(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy0 = max(min(int((min(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
-        ix1 = max(min(int((max(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy1 = max(min(int((max(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+        ix0, iy0, ix1, iy1 = _bin_span(qxy, k, x0, y0, h, nx, ny)
         for ix in range(ix0, ix1 + 1):
             for iy in range(iy0, iy1 + 1):
                 b = ix * ny + iy
