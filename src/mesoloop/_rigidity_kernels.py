@@ -469,6 +469,50 @@ def _grown(a, size):
 
 
 @njit(cache=True)
+def _mark_reach(u, v, visited, nvis, in_r, mem, stamp):
+    """The reach R of a rejected edge: {u, v} and the vertices its searches saw.
+
+    Marks them ``in_r == stamp`` and lists each once in ``mem``; returns how many.
+    """
+    nm = 0
+    for t in range(-2, nvis[0]):
+        x = u if t == -2 else (v if t == -1 else visited[t])
+        if in_r[x] != stamp:
+            in_r[x] = stamp
+            mem[nm] = x
+            nm += 1
+    return nm
+
+
+@njit(cache=True)
+def _mark_inner(n, nm, mem, stamp, in_r, inner, parent, adj_start, adj_other, ev,
+                pin_head, pin_next):
+    """Mark ``inner == stamp`` the members of R that go into the new body.
+
+    Bodies of R do, and its joints whose every neighbour (over all edges, and through
+    their pins) lies in R.
+    """
+    for t in range(nm):
+        x = mem[t]
+        if x >= n:
+            inner[x] = stamp
+            continue
+        ok = True
+        for a in range(adj_start[x], adj_start[x + 1]):
+            if in_r[_find_root(parent, adj_other[a])] != stamp:
+                ok = False
+                break
+        p = pin_head[x] if ok else -1
+        while p >= 0:
+            if in_r[_find_root(parent, ev[p])] != stamp:
+                ok = False
+                break
+            p = pin_next[p]
+        if ok:
+            inner[x] = stamp
+
+
+@njit(cache=True)
 def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
     """Independent edges of the (k, l) game for ``l > k``, rigid sets made rigid bodies.
 
@@ -547,33 +591,11 @@ def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
             independent[e] = True
             continue
         stamp += 1
-        nm = 0
-        for t in range(-2, nvis[0]):
-            x = u if t == -2 else (v if t == -1 else visited[t])
-            if in_r[x] != stamp:
-                in_r[x] = stamp
-                mem[nm] = x
-                nm += 1
+        nm = _mark_reach(u, v, visited, nvis, in_r, mem, stamp)
         body = n + nb
         nb += 1
-        for t in range(nm):
-            x = mem[t]
-            if x >= n:
-                inner[x] = stamp
-                continue
-            ok = True
-            for a in range(adj_start[x], adj_start[x + 1]):
-                if in_r[_find_root(parent, adj_other[a])] != stamp:
-                    ok = False
-                    break
-            p = pin_head[x] if ok else -1
-            while p >= 0:
-                if in_r[_find_root(parent, ev[p])] != stamp:
-                    ok = False
-                    break
-                p = pin_next[p]
-            if ok:
-                inner[x] = stamp
+        _mark_inner(n, nm, mem, stamp, in_r, inner, parent, adj_start, adj_other, ev,
+                    pin_head, pin_next)
         for s in range(l):
             out[body, s] = _FREE
         for t in range(nm):
