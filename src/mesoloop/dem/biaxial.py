@@ -20,7 +20,7 @@ Stages
    fixed), the side walls servo at sigma0, until ``protocol.max_axial_strain``.
 
 Measures (the history columns, :data:`mesoloop.rundir.HISTORY_COLUMNS`)
-----------------------------------------------------------------------
+-----------------------------------------------------------------------
 With H0, W0 the box at the end of the isotropic stage and H, W the current box:
 axial strain (H0 - H)/H0 (compression positive); volumetric strain (W H - W0 H0)/(W0 H0)
 (dilation positive); sigma1 the top wall's stress, sigma1_bottom the bottom wall's,
@@ -102,6 +102,11 @@ class BiaxialResult:
 def record_strains(config):
     """Axial strains of the history rows and of the snapshots.
 
+    Parameters
+    ----------
+    config : DEMConfig
+        Its ``records`` intervals and ``protocol.max_axial_strain``.
+
     Returns
     -------
     history, snapshots : list of float
@@ -176,6 +181,11 @@ def make_engine(config, position, radius, walls, engine="builtin", **options):
     engine : {"builtin", "lammps"}
     **options
         Passed on to the engine's class (e.g. ``servo_every`` for LAMMPS).
+
+    Returns
+    -------
+    Engine
+        :class:`mesoloop.dem.DEMSystem` or :class:`mesoloop.dem.lammps.LammpsEngine`.
     """
     return _engine_class(engine)(position, radius, walls, EngineParameters.from_config(config),
                                   **options)
@@ -191,7 +201,8 @@ def system_from_config(config, engine="builtin", **options):
     Parameters
     ----------
     config : DEMConfig
-    engine : {"builtin", "lammps"}
+        The sample (``sample.*``) and the growth's start (``protocol``).
+    engine : {"builtin", "lammps"}, optional
     **options
         Passed on to the engine's class (as :func:`make_engine`).
 
