@@ -17,6 +17,6 @@ Importing :mod:`mesoloop` loads no compiled kernel and changes no global state.
 """
 
 from ._version import __version__
-from .errors import InputError
+from .errors import InputError, WriteError
 
-__all__ = ["InputError", "__version__"]
+__all__ = ["InputError", "WriteError", "__version__"]

@@ -8,6 +8,7 @@ power cut (checkpoints, final tables) are flushed to the disk with ``durable=Tru
 """
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -18,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, WriteError
 
-__all__ = ["atomic_path", "write_csv", "write_json", "write_bytes", "write_npz", "read_npz",
+__all__ = ["atomic_path", "write_error", "write_csv", "write_json", "write_bytes", "write_npz", "read_npz",
            "provenance", "PART_SUFFIX"]
 
 #: Suffix of the temporary files that :func:`atomic_path` renames into place.
@@ -50,6 +51,11 @@ def _mkdir(folder):
                          "path is a file, not a folder)", folder) from None
     except PermissionError:
         raise InputError("cannot create the folder: permission denied", folder) from None
+    except OSError as exc:
+        err = write_error(folder, exc)
+        if err is None:
+            raise
+        raise err from None
 
 
 def _fsync_dir(folder):
@@ -63,20 +69,44 @@ def _fsync_dir(folder):
         os.close(fd)
 
 
+#: The errors of a write that are the system's (room, limits, permissions), not mesoloop's.
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EIO, errno.EROFS,
+                 errno.EACCES, errno.EPERM}
+
+
+def write_error(path, exc):
+    """The :class:`WriteError` for ``exc`` (an ``OSError`` of a write of ``path``), or None
+    when it is not a disk's, a limit's or a permission's (a bug then keeps its traceback)."""
+    if not isinstance(exc, OSError) or exc.errno not in _WRITE_ERRNOS:
+        return None
+    reason = os.strerror(exc.errno)
+    if exc.errno == errno.EFBIG:
+        reason += " (beyond the file size limit of this process, as 'ulimit -f' sets)"
+    return WriteError(path, reason)
+
+
 @contextlib.contextmanager
 def atomic_path(path, durable=False):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     On any exception the temporary file is removed and ``path`` is left untouched. The file
     gets the mode 0666 less the umask. With ``durable`` the data and the rename are flushed
-    to the disk (``fsync``) before returning.
+    to the disk (``fsync``) before returning. A write that the system refuses (a full disk,
+    the file size limit, a read-only folder) raises :class:`WriteError` naming ``path``.
     """
     path = Path(path)
     _mkdir(path.parent)
     if path.is_dir():
         raise InputError("is a folder, not a file that can be written", path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=PART_SUFFIX, dir=path.parent)
-    os.close(fd)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=PART_SUFFIX,
+                                   dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        err = write_error(path, exc)
+        if err is None:
+            raise
+        raise err from None
     tmp = Path(tmp)
     try:
         yield tmp
@@ -87,10 +117,13 @@ def atomic_path(path, durable=False):
         os.replace(tmp, path)
         if durable:
             _fsync_dir(path.parent)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-        raise
+        err = write_error(path, exc)
+        if err is None:
+            raise
+        raise err from None
 
 
 def write_bytes(path, data, durable=False):

@@ -2,7 +2,9 @@
 
 Thin by design: each command parses its options, calls the public API (the same functions
 a Python user calls) and prints. Exit codes: 0 done; 2 a user mistake (an
-:class:`mesoloop.InputError`, printed as one line on stderr); 3 a simulation that blew up
+:class:`mesoloop.InputError`, printed as one line on stderr) or a file that could not be
+written (:class:`mesoloop.WriteError`: a full disk, a file size limit; the file and the
+reason named, nothing half-written left, so that a rerun or ``--resume`` carries on); 3 a simulation that blew up
 (:class:`mesoloop.dem.BlowUpError`, its step and disk named); 130 after SIGINT (Ctrl-C) and
 143 after SIGTERM, whatever the command was doing (long commands first save what they
 can: a checkpoint, the table of the images done). Anything else escaping is a bug in
@@ -15,7 +17,7 @@ import sys
 
 import click
 
-from .errors import BlowUpError, InputError
+from .errors import BlowUpError, InputError, WriteError
 
 __all__ = ["main"]
 
@@ -35,8 +37,17 @@ class _Group(click.Group):
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             return super().invoke(ctx)
-        except InputError as exc:
+        except (InputError, WriteError) as exc:
             click.echo(f"mesoloop: error: {exc}", err=True)
+            sys.exit(2)
+        except OSError as exc:
+            from ._io import write_error
+
+            # a write outside mesoloop's own writer (a library's): still one line
+            err = write_error(exc.filename or "a file", exc)
+            if err is None:
+                raise
+            click.echo(f"mesoloop: error: {err}", err=True)
             sys.exit(2)
         except BlowUpError as exc:
             click.echo(f"mesoloop: error: {exc}", err=True)
@@ -181,12 +192,17 @@ def network(out, allow_crossings, **inputs):
     """Exact contact loops of a contact network (faces of the planar contact graph)."""
     from .network import find_loops
     from .network.summary import write_network_results
+    from .rundir import OutputFolder
 
-    net = _load_network(**inputs)
-    loops = find_loops(net, allow_crossings=allow_crossings)
-    s = write_network_results(out, net, loops, allow_crossings=allow_crossings,
-                              **{k: (list(v) if isinstance(v, tuple) else v)
-                                 for k, v in inputs.items() if v not in (None, False, ())})
+    names = ["loops.csv", "summary.json"]
+    with OutputFolder(out, "network") as folder:
+        folder.check(names)
+        net = _load_network(**inputs)
+        loops = find_loops(net, allow_crossings=allow_crossings)
+        folder.claim(names)
+        s = write_network_results(out, net, loops, allow_crossings=allow_crossings,
+                                  **{k: (list(v) if isinstance(v, tuple) else v)
+                                     for k, v in inputs.items() if v not in (None, False, ())})
     eu = s["euler"]
     nf = s["number_fraction"]
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
@@ -219,12 +235,17 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
            **inputs):
     """Draw a contact-network image (lines between the centres of touching particles)."""
     from .network import render_network
+    from .rundir import OutputFolder
 
-    net = _load_network(**inputs)
-    img = render_network(net, px_per_m=px_per_m, px_per_diameter=px_per_diameter,
-                         line_width=line_width, width_by_force=width_by_force,
-                         antialias=antialias, margin_px=margin)
-    img.save(out)
+    target = os.path.abspath(out)
+    with OutputFolder(os.path.dirname(target), "render") as folder:
+        folder.check([target])
+        net = _load_network(**inputs)
+        img = render_network(net, px_per_m=px_per_m, px_per_diameter=px_per_diameter,
+                             line_width=line_width, width_by_force=width_by_force,
+                             antialias=antialias, margin_px=margin)
+        folder.claim([target])
+        img.save(out)
     h, w = img.image.shape
     click.echo(f"wrote {out} ({w} x {h} px, {img.px_per_m:.6g} px per unit length)")
 
@@ -263,20 +284,22 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
     (fractions or percent) and any of axial_strain, volumetric_strain, q; other columns
     are ignored. Nothing is written unless the whole analysis succeeds.
     """
+    from .rundir import OutputFolder
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
-    data = read_index_table(table, method=method)
-    data = select_rows(data, min_axial_strain=min_axial_strain,
-                       max_axial_strain=max_axial_strain)
-    result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
-                           cumulative_pct=cumulative_pct,
-                           strain_scale=100.0 if strain_percent else 1.0,
-                           max_iter=max_iter, tol=tol)
-    write_analysis(result, out, table=str(table), method=method,
-                   min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
-                   components=components, min_eigenvalue=min_eigenvalue,
-                   cumulative_pct=cumulative_pct, strain_percent=strain_percent,
-                   max_iter=max_iter, tol=tol)
+    with OutputFolder(out, "stats") as folder:
+        data = read_index_table(table, method=method)
+        data = select_rows(data, min_axial_strain=min_axial_strain,
+                           max_axial_strain=max_axial_strain)
+        result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
+                               cumulative_pct=cumulative_pct,
+                               strain_scale=100.0 if strain_percent else 1.0,
+                               max_iter=max_iter, tol=tol)
+        write_analysis(result, out, owner=folder, table=str(table), method=method,
+                       min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
+                       components=components, min_eigenvalue=min_eigenvalue,
+                       cumulative_pct=cumulative_pct, strain_percent=strain_percent,
+                       max_iter=max_iter, tol=tol)
     p = result.pca
     click.echo(f"{data.n_rows} rows; {p.n_components} components ({p.rule}), "
                f"{p.cumulative_pct[p.n_components - 1]:.3f} % of the variance")
@@ -353,12 +376,15 @@ def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_bord
                                      px_per_diameter=truth_px_per_diameter,
                                      margin_px=truth_margin)
 
+    from .rundir import OutputFolder
+
     lines = "auto" if invert is None else ("light" if invert else "dark")
-    rows, failures = process_images(
-        images, out, truth=truth_fn, steps=steps, compare=compare,
-        include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
-        dask=dask_address, as_frame=False, lines=lines,
-        min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten)
+    with OutputFolder(out, "image") as folder:
+        rows, failures = process_images(
+            images, out, truth=truth_fn, steps=steps, compare=compare,
+            include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
+            dask=dask_address, as_frame=False, lines=lines, claim=folder.claim,
+            min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten)
     from .rundir import LOOP_TYPES, NUMBER_COLUMNS
 
     for row in rows:
@@ -514,17 +540,19 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
 def export_cmd(sources, out, fmt):
     """Write snapshots (RUN/snapshots/NNNNN.npz, or RUN itself) for OVITO or ParaView."""
     from .dem.export import export_series, export_snapshot
+    from .rundir import OutputFolder
 
-    if out.lower().endswith(".pvd"):
-        if fmt not in (None, "vtp"):
-            raise InputError("a .pvd collection holds .vtp files", "--format")
-        source = sources[0] if len(sources) == 1 else list(sources)
-        path = export_series(source, out)
-    else:
-        if len(sources) != 1:
-            raise InputError("one snapshot per file; write several to a .pvd collection",
-                             "-o")
-        path = export_snapshot(sources[0], out, fmt)
+    with OutputFolder(os.path.dirname(os.path.abspath(out)), "export") as folder:
+        if out.lower().endswith(".pvd"):
+            if fmt not in (None, "vtp"):
+                raise InputError("a .pvd collection holds .vtp files", "--format")
+            source = sources[0] if len(sources) == 1 else list(sources)
+            path = export_series(source, out, claim=folder.claim)
+        else:
+            if len(sources) != 1:
+                raise InputError("one snapshot per file; write several to a .pvd "
+                                 "collection", "-o")
+            path = export_snapshot(sources[0], out, fmt, claim=folder.claim)
     click.echo(f"wrote {path}")
 
 

@@ -6,7 +6,7 @@ command line turns it into one line on stderr and exit code 2; anything else esc
 bug in mesoloop and keeps its traceback.
 """
 
-__all__ = ["InputError", "BlowUpError"]
+__all__ = ["InputError", "BlowUpError", "WriteError"]
 
 
 class InputError(ValueError):
@@ -44,3 +44,28 @@ class BlowUpError(RuntimeError):
     def __init__(self, message, step):
         self.step = int(step)
         super().__init__(message)
+
+
+class WriteError(Exception):
+    """A file could not be written (a full disk, a file size limit, a read-only folder).
+
+    Not a user mistake, and not a bug: the command line prints it as one line naming the
+    file and the reason, with exit code 2. Nothing half-written is left (every write goes
+    to a temporary name first), so the same command, or ``--resume``, carries on once there
+    is room.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file that could not be written.
+    reason : str
+        The system's reason, e.g. ``"No space left on device"``.
+    """
+
+    def __init__(self, path, reason):
+        self.path, self.reason = str(path), str(reason)
+        super().__init__(self.path, self.reason)  # both in args: it pickles from a worker
+
+    def __str__(self):
+        return (f"{self.path}: cannot be written: {self.reason}; nothing half-written is "
+                "left, so run the command again (or resume it) once there is room")

@@ -41,7 +41,7 @@ __all__ = [
     "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS",
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
     "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "RunLock", "clean_parts",
-    "check_new_run",
+    "check_new_run", "OWNED", "OutputFolder",
 ]
 
 # -- file names (relative to the run directory) ---------------------------------------------
@@ -70,6 +70,11 @@ REPORT = "report.html"
 FIGURES_DIR = "figures"
 #: The lock file a writing command holds for its whole life.
 LOCK = ".mesoloop.lock"
+#: The list of the files mesoloop wrote into a folder of results (not a run directory),
+#: and which command wrote each (:class:`OutputFolder`).
+OWNED = ".mesoloop.owned.json"
+#: The folders of a run directory that its own commands write.
+RUN_FOLDERS = (SNAPSHOTS_DIR, CHECKPOINT_DIR, IMAGES_DIR, LOOPS_DIR, STATS_DIR, FIGURES_DIR)
 
 # -- history.csv ------------------------------------------------------------------------
 #: Columns of ``history.csv``, in order (see :mod:`mesoloop.dem.biaxial` for each measure).
@@ -317,10 +322,17 @@ class RunLock:
             fh.close()
             raise InputError(f"is in use by another mesoloop command ({who}); wait for it to "
                              "end or choose another folder", self.run_dir) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"mesoloop {self.command}, pid {os.getpid()}\n")
-        fh.flush()
+        try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"mesoloop {self.command}, pid {os.getpid()}\n")
+            fh.flush()
+        except OSError as exc:
+            fh.close()
+            err = _io.write_error(self.run_dir / LOCK, exc)
+            if err is None:
+                raise
+            raise err from None
         _HELD[key] = [fh, 1]
         return self
 
@@ -342,6 +354,165 @@ class RunLock:
 def _is_run(folder):
     return any((folder / name).exists() for name in (CONFIG, CHECKPOINT_DIR, INDEXES,
                                                      SNAPSHOTS_DIR))
+
+
+def _holds_run(folder):
+    """Whether ``folder`` is a run directory (its own files: not a folder of results that
+    holds an ``indexes.csv`` of images)."""
+    return any((folder / name).exists() for name in (CONFIG, CHECKPOINT_DIR, SNAPSHOTS_DIR))
+
+
+def _enclosing_run(folder):
+    """The run directory that is ``folder`` or holds it, or None."""
+    folder = Path(folder).absolute()
+    for p in (folder, *folder.parents):
+        if p.is_dir() and _holds_run(p):
+            return p
+    return None
+
+
+class OutputFolder:
+    """The folder a command writes its results into (not a run directory), owned.
+
+    One mechanism for every command that writes results beside the user's files
+    (``network``, ``render``, ``image``, ``stats``, ``export``)::
+
+        with OutputFolder(out, "network") as folder:
+            folder.claim(["loops.csv", "summary.json"])   # before the first write
+            ... write them ...
+
+    On entry the folder is refused if it is a run directory or one of a run's own
+    folders (``RUN/stats``, ``RUN/images``, ...: the run's commands write those), and its
+    :class:`RunLock` is taken (with the enclosing run's, for a folder of the user's inside
+    a run), so two commands never write one folder at once. :meth:`claim` names the files
+    the command will write: one that exists and is not listed as written by this command
+    in ``OWNED`` (``.mesoloop.owned.json``) is the user's (or another command's), and is
+    refused before anything is written. The claimed names are added to ``OWNED`` first, so
+    a command killed half-way still owns what it wrote.
+
+    Parameters
+    ----------
+    folder : path
+        Created if needed (and removed again if the command is refused and it is empty).
+    command : str
+        The command's name (``"network"``), recorded beside each file it writes.
+    """
+
+    def __init__(self, folder, command):
+        self.folder = Path(folder)
+        self.command = command
+        self._locks = []
+
+    def __enter__(self):
+        folder = self.folder
+        if folder.exists() and not folder.is_dir():
+            raise InputError("is a file, not a folder for results", folder)
+        run = _enclosing_run(folder)
+        if run is not None:
+            inner = folder.absolute().relative_to(run).parts
+            if not inner or inner[0] in RUN_FOLDERS:
+                what = "is a mesoloop run directory" if not inner else \
+                    f"is a folder of the run {run}"
+                raise InputError(f"{what}, whose files belong to the run's own commands "
+                                 f"(simulate, analyse, report); mesoloop {self.command} "
+                                 "writes its results into a folder of their own", folder)
+            self._locks.append(RunLock(run, self.command))
+        self._locks.append(RunLock(folder, self.command))
+        entered = []
+        try:
+            for lock in self._locks:
+                lock.__enter__()
+                entered.append(lock)
+        except BaseException as exc:
+            for lock in reversed(entered):
+                lock.__exit__(type(exc), exc, None)
+            raise
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        for lock in reversed(self._locks):
+            lock.__exit__(exc_type, exc, tb)
+        return False
+
+    def owned(self):
+        """``{relative path: command}`` of the files mesoloop wrote here."""
+        import json
+
+        path = self.folder / OWNED
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            files = data["files"]
+            return {str(k): str(v) for k, v in files.items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return {}
+
+    def claim(self, names):
+        """Refuse to overwrite what is not ours; then record ``names`` as ours.
+
+        Parameters
+        ----------
+        names : iterable of str
+            Paths relative to the folder (``"loops.csv"``, ``"n0/overlay.png"``).
+
+        Raises
+        ------
+        InputError
+            A named file exists and was not written here by this command (one sentence
+            naming it); nothing is written.
+        """
+        names = self._relative(names)
+        self.check(names)
+        owned = self.owned()
+        new = {**owned, **{n: self.command for n in names}}
+        if new != owned:
+            self._write(new)
+
+    def check(self, names):
+        """What :meth:`claim` refuses, without recording anything (for a check before the
+        work)."""
+        owned = self.owned()
+        for name in self._relative(names):
+            target = self.folder / name
+            if not (target.exists() or target.is_symlink()):
+                continue
+            who = owned.get(name)
+            if who == self.command:
+                continue
+            by = (f"was written by mesoloop {who}" if who is not None
+                  else "was not written by mesoloop")
+            raise InputError(f"exists and {by}; mesoloop {self.command} does not overwrite "
+                             "it: remove it or write the results into another folder", target)
+
+    def _relative(self, names):
+        out = []
+        base = self.folder.absolute()
+        for n in names:
+            p = Path(n)
+            if p.is_absolute() or p.parts[:len(self.folder.parts)] == self.folder.parts:
+                p = p.absolute().relative_to(base)
+            out.append(p.as_posix())
+        return list(dict.fromkeys(out))
+
+    def release(self, names):
+        """Remove files of ours that this command's results no longer include."""
+        owned = self.owned()
+        gone = [n for n in self._relative(names) if owned.get(n) == self.command]
+        for name in gone:
+            (self.folder / name).unlink(missing_ok=True)
+            del owned[name]
+        if gone:
+            self._write(owned)
+        return gone
+
+    def mine(self):
+        """The files this command recorded here (relative paths)."""
+        return [n for n, who in self.owned().items() if who == self.command]
+
+    def _write(self, owned):
+        _io.write_json(self.folder / OWNED, {
+            "about": "files that mesoloop wrote into this folder, and the command that "
+                     "wrote each; mesoloop overwrites only these",
+            "files": dict(sorted(owned.items()))})
 
 
 def clean_parts(run_dir):
@@ -375,9 +546,13 @@ def check_new_run(run_dir):
         return
     if not run.is_dir():
         raise InputError("is a file, not a folder for a run", run)
-    if (run / CONFIG).exists() or (run / CHECKPOINT_DIR).exists():
+    if (run / CONFIG).exists() or (run / CHECKPOINT).exists():
         raise InputError("already holds a run; choose another directory or resume it "
                          "(--resume)", run)
+    # what a start that failed before its first checkpoint left (a full disk): no run
+    checkpoint = run / CHECKPOINT_DIR
+    if checkpoint.is_dir() and not any(checkpoint.iterdir()):
+        checkpoint.rmdir()
     others = sorted(p.name for p in run.iterdir() if p.name != LOCK)
     if others:
         shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")

@@ -574,7 +574,14 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
             rundir.check_new_run(run_dir)
         # the checkpoint first: it holds the parameters too, so a run killed between the
         # two writes resumes (and gets its config.toml back)
-        driver.checkpoint()
+        try:
+            driver.checkpoint()
+        except BaseException:
+            # (a full disk) the folder as it was, so that the same command starts it again
+            folder = run_dir / rundir.CHECKPOINT_DIR
+            if writes and folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
+            raise
         if writes:
             save_config(config, run_dir / rundir.CONFIG, header=header)
         return _run(driver, config, max_steps, progress, t_start)

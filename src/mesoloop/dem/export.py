@@ -206,7 +206,7 @@ def _loops_name(out):
     return out.with_name(f"{out.stem}_loops.vtp")
 
 
-def export_snapshot(snapshot, out, fmt=None):
+def export_snapshot(snapshot, out, fmt=None, claim=None):
     """Write a snapshot as a LAMMPS dump (``.dump``), legacy VTK (``.vtk``) or VTK XML
     (``.vtp``).
 
@@ -218,6 +218,9 @@ def export_snapshot(snapshot, out, fmt=None):
         The file to write (atomically); for ``vtp`` also ``<stem>_loops.vtp`` beside it.
     fmt : {"dump", "vtk", "vtp"}, optional
         Default: from the suffix of ``out``.
+    claim : callable, optional
+        Called with the paths about to be written, before the first write (the command
+        line's :meth:`mesoloop.rundir.OutputFolder.claim`, which refuses a user's file).
 
     Returns
     -------
@@ -244,11 +247,15 @@ def export_snapshot(snapshot, out, fmt=None):
         raise InputError(f"format must be 'dump', 'vtk' or 'vtp', got {fmt!r}", "--format")
     if fmt == "vtp":
         network, loops = _vtp_pair(snapshot)  # both first: bad input writes nothing
+        if claim is not None:
+            claim([out.absolute(), _loops_name(out).absolute()])
         _io.write_bytes(out, network.encode())
         _io.write_bytes(_loops_name(out), loops.encode())
         return out
     arrays = read_snapshot_arrays(snapshot)
     text = _dump_text(arrays) if fmt == "dump" else _vtk_text(arrays)
+    if claim is not None:
+        claim([out.absolute()])
     _io.write_bytes(out, text.encode())
     return out
 
@@ -271,7 +278,7 @@ def _snapshot_list(snapshots):
     return [Path(p) for p in snapshots]
 
 
-def export_series(snapshots, out):
+def export_series(snapshots, out, claim=None):
     """Write snapshots as a ParaView collection: ``OUT.pvd`` and its ``.vtp`` files.
 
     Parameters
@@ -281,6 +288,8 @@ def export_series(snapshots, out):
     out : str or os.PathLike
         The ``.pvd`` to write; the ``.vtp`` files go to the folder ``<stem>_vtp/`` beside
         it (``NNNNN.vtp`` and ``NNNNN_loops.vtp`` per snapshot, named as the snapshots).
+    claim : callable, optional
+        As for :func:`export_snapshot`.
 
     Returns
     -------
@@ -308,6 +317,8 @@ def export_series(snapshots, out):
         for part, name in ((0, f"{path.stem}.vtp"), (1, f"{path.stem}_loops.vtp")):
             entries.append(f'<DataSet timestep="{when!r}" group="" part="{part}" '
                            f"file={quoteattr(f'{folder.name}/{name}')}/>")
+    if claim is not None:
+        claim([Path(t).absolute() for t, _ in docs] + [out.absolute()])
     for target, text in docs:  # everything was built first: a bad snapshot writes nothing
         _io.write_bytes(target, text.encode())
     pvd = ['<?xml version="1.0"?>',

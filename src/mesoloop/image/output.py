@@ -442,7 +442,7 @@ def _row_columns(rows):
 
 def process_images(items, out, *, truth=None, steps=False, compare=False,
                    include_border=False, progress=True, echo=None, jobs=1, dask=None,
-                   as_frame=True, **options):
+                   as_frame=True, claim=None, **options):
     """Recognise many images and write their files plus ``OUT/indexes.csv``.
 
     A bad image (not an image, truncated, uniform, too small, too large) is reported as
@@ -473,6 +473,10 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
         Return the indexes table as a pandas DataFrame (the default), or as a list of one
         dict per image (what the command line asks for: it then never imports pandas,
         about a tenth of its time on one large image).
+    claim : callable, optional
+        Called with every file name (relative to ``out``) that the images may write,
+        before the first image (the command line's
+        :meth:`mesoloop.rundir.OutputFolder.claim`, which refuses a user's file).
     **options
         Passed to :func:`mesoloop.image.recognize`.
 
@@ -496,6 +500,12 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
         echo(f"mesoloop: error: {line}")
     out = Path(out)
     stems = _stems(paths)
+    if claim is not None:
+        each = ["loops.csv", "summary.json", "overlay.png"]
+        each += [f"step_{k}.png" for k in ("I", "II", "III", "IV", "V", "VI")] if steps else []
+        each += ["compare.png"] if compare else []
+        each += ["evaluation.csv"] if truth is not None else []
+        claim([INDEXES, INDEXES_META] + [f"{s}/{name}" for s in stems for name in each])
     done = {}
     bar = progress_bar(total=len(paths), desc="images", unit="img", enabled=progress)
 

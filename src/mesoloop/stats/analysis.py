@@ -209,7 +209,7 @@ def _stale_outputs(out, keep):
             and any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns)]
 
 
-def write_analysis(analysis, out_dir, **parameters):
+def write_analysis(analysis, out_dir, owner=None, **parameters):
     """Write ``pca.json``, ``regression.json`` and every table as CSV into ``out_dir``.
 
     Parameters
@@ -219,6 +219,10 @@ def write_analysis(analysis, out_dir, **parameters):
         Created if missing; existing files of the same names are replaced (atomically),
         and the tables of an earlier analysis that this one does not have are removed, so
         the folder holds one analysis, complete.
+    owner : mesoloop.rundir.OutputFolder, optional
+        The folder's owner (the command line's): then only files that it lists as written
+        by ``stats`` are replaced or removed, and a user's file of the same name is refused
+        before anything is written.
     **parameters
         Recorded in the JSON files' ``provenance`` (e.g. the command-line options).
 
@@ -236,6 +240,9 @@ def write_analysis(analysis, out_dir, **parameters):
     reg_json = analysis.regression_dict()
     reg_json["provenance"] = prov
     tables = analysis.tables()
+    if owner is not None:
+        names = [*tables, REGRESSION_FILE, PCA_FILE]
+        owner.claim(names)
     written = []
     for fname, frame in tables.items():
         write_csv(out / fname, frame, durable=True)
@@ -244,6 +251,9 @@ def write_analysis(analysis, out_dir, **parameters):
     written.append(out / REGRESSION_FILE)
     write_json(out / PCA_FILE, pca_json, durable=True)
     written.append(out / PCA_FILE)
+    if owner is not None:
+        owner.release(sorted(set(owner.mine()) - set(names)))
+        return written
     for stale in _stale_outputs(out, {p.name for p in written}):
         stale.unlink()
     return written
