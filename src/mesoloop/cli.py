@@ -11,6 +11,7 @@ can: a checkpoint, the table of the images done). Anything else escaping is a bu
 mesoloop and keeps its traceback.
 """
 
+import os
 import signal
 import sys
 
@@ -231,7 +232,7 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
     from .rundir import OutputFolder
 
     target = os.path.abspath(out)
-    with OutputFolder(os.path.dirname(target), "render") as folder:
+    with OutputFolder(os.path.dirname(out) or ".", "render") as folder:
         folder.check([target])
         net = _load_network(**inputs)
         img = render_network(net, px_per_m=px_per_m, px_per_diameter=px_per_diameter,
@@ -535,7 +536,7 @@ def export_cmd(sources, out, fmt):
     from .export import export_series, export_snapshot
     from .rundir import OutputFolder
 
-    with OutputFolder(os.path.dirname(os.path.abspath(out)), "export") as folder:
+    with OutputFolder(os.path.dirname(out) or ".", "export") as folder:
         if out.lower().endswith(".pvd"):
             if fmt not in (None, "vtp"):
                 raise InputError("a .pvd collection holds .vtp files", "--format")
