@@ -262,6 +262,15 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
     params = {"images": bool(images), "px_per_diameter": float(px_per_diameter),
               "line_width": float(line_width)}
+    if not scalars and (run / rundir.SERIES_META).is_file():
+        # a series of the user's frames (analyse --format): its step and time columns too
+        try:
+            meta = json.loads((run / rundir.SERIES_META).read_text(encoding="utf-8"))
+            scalars = tuple(meta["scalars"])
+            provenance_extra = provenance_extra or {k: v for k, v in meta["request"].items()
+                                                    if k != "steps"}
+        except (OSError, ValueError, KeyError, TypeError):
+            raise InputError("is not readable", run / rundir.SERIES_META) from None
     if scalars:
         params["scalars"] = list(scalars)
     with rundir.RunLock(run, "analyse"):

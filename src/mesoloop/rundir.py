@@ -43,6 +43,7 @@ __all__ = [
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
     "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "read_snapshot_index",
     "list_snapshots", "RunLock", "clean_parts", "check_new_run", "OWNED", "OutputFolder",
+    "SERIES_META",
 ]
 
 # -- file names (relative to the run directory) ---------------------------------------------
@@ -61,6 +62,9 @@ IMAGES_DIR = "images"
 LOOPS_DIR = "loops"
 INDEXES = "indexes.csv"
 INDEXES_META = "indexes.json"
+#: Written first by ``analyse --format``: what its snapshots are made from, so that the
+#: same command, run again after an interruption, carries on.
+SERIES_META = "series.json"
 STATS_DIR = "stats"
 #: The statistics' summaries, in ``RUN/stats/`` or any folder ``mesoloop stats`` writes.
 PCA_FILE = "pca.json"

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import rundir
+from . import _io, rundir
 from ._io import write_csv
 from ._progress import progress_bar
 from .errors import InputError
@@ -82,6 +82,39 @@ def _snapshot_arrays(net, macro_row):
     return arrays
 
 
+def _resumes(out, request):
+    """Whether ``out`` holds an interrupted ``analyse --format`` of the same request (then
+    it carries on); a folder of another request is refused."""
+    import json
+
+    path = Path(out) / rundir.SERIES_META
+    if not path.is_file():
+        return False
+    try:
+        saved = json.loads(path.read_text(encoding="utf-8"))["request"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise InputError("is not readable; the folder cannot be carried on (choose a new "
+                         "folder)", path) from None
+    if saved != request:
+        what = next((k for k in request if saved.get(k) != request[k]), "request")
+        raise InputError(f"holds the analysis of other inputs ({what} differs); run the "
+                         "same command to carry it on, or choose a new folder", out)
+    return True
+
+
+def _same_snapshot(path, arrays):
+    """Whether the snapshot file ``path`` holds exactly ``arrays``."""
+    if not path.is_file():
+        return False
+    try:
+        saved = rundir.read_snapshot_arrays(path)
+    except InputError:
+        return False
+    return list(saved) == list(arrays) and all(
+        np.asarray(arrays[k]).dtype == saved[k].dtype
+        and np.array_equal(np.asarray(arrays[k]), saved[k]) for k in arrays)
+
+
 def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
                    progress=False, *, px_per_diameter=20.0, line_width=2.0, **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
@@ -120,7 +153,9 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
     ------
     InputError
         A malformed input or macro table, a frame whose step the macro table lacks, an
-        ``OUT`` that holds other files: nothing is written. A frame whose analysis fails
+        ``OUT`` that holds other files: nothing is written. An ``OUT`` left by the same
+        call, interrupted, is carried on (the snapshots already written and analysed are
+        kept). A frame whose analysis fails
         is named and ``indexes.csv`` is not written.
     """
     from ._parallel import default_jobs
@@ -153,15 +188,28 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
             bar.update(1)
     finally:
         bar.close()
-    rundir.check_new_run(out)
     from .pipeline import analyse_run
 
+    request = {"format": str(fmt), "inputs": [str(p) for p in inputs],
+               "macro": None if macro is None else str(macro),
+               "options": {k: str(v) for k, v in options.items()},
+               "steps": [int(net.meta["step"]) for net in nets]}
     with rundir.RunLock(out, "analyse"):
+        resumed = _resumes(out, request)
+        if not resumed:
+            rundir.check_new_run(out)
+            # first: the folder is then this command's, and the same command carries on
+            _io.write_json(out / rundir.SERIES_META, {"request": request,
+                                                      "scalars": ["step", "time"]})
+        rundir.clean_parts(out)
         paths, index_rows = [], []
         for k, net in enumerate(nets):
             row = table[net.meta["step"]] if table is not None else {}
             path = rundir.snapshot_path(out, k)
-            rundir.write_snapshot(path, _snapshot_arrays(net, row))
+            arrays = _snapshot_arrays(net, row)
+            if not (resumed and _same_snapshot(path, arrays)):
+                # (a snapshot kept keeps its file time, so its analysis is kept too)
+                rundir.write_snapshot(path, arrays)
             paths.append(path)
             index_rows.append({"file": path.name, "step": net.meta["step"],
                                "time": np.nan if net.meta.get("time") is None
