@@ -277,6 +277,7 @@ def analyse_run(run_dir, *, images=True, px_per_diameter=20.0, line_width=2.0,
         t_start = time.perf_counter()
         rundir.clean_parts(run)
         paths = list_snapshots(run)
+        rundir.check_snapshots(run)
         work = _Work(run, paths, params, {}, {})
         for p in paths:
             rows = _cached_rows(run, p, params)

@@ -43,7 +43,7 @@ __all__ = [
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
     "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "read_snapshot_index",
     "list_snapshots", "RunLock", "clean_parts", "check_new_run", "OWNED", "OutputFolder",
-    "SERIES_META",
+    "SERIES_META", "check_snapshots",
 ]
 
 # -- file names (relative to the run directory) ---------------------------------------------
@@ -320,6 +320,90 @@ def read_snapshot_index(run_dir, numeric=()):
                          "run is incomplete (restore the file or rerun the simulation)",
                          index)
     return frame
+
+
+#: The scalars of a snapshot that ``snapshots/index.csv`` repeats, and how far they may
+#: differ (relative): the index is written from the same numbers, so only by rounding.
+_INDEX_SCALARS = ("step", "time", "axial_strain", "volumetric_strain", "q")
+_INDEX_RTOL = 1e-9
+
+
+def _snapshot_facts(path):
+    """Disk count and scalars of a snapshot file, read cheaply; None where it is not
+    readable (its analysis then names what is wrong with it)."""
+    import zipfile
+
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
+            facts = {"n": int(data["radius"].shape[0])}
+            for key in _INDEX_SCALARS:
+                if key in data.files and data[key].shape == ():
+                    facts[key] = float(data[key])
+        return facts
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, AttributeError,
+            TypeError, IndexError):
+        return None
+
+
+def check_snapshots(run_dir):
+    """Refuse a run whose snapshots are not those its ``snapshots/index.csv`` lists.
+
+    Each listed snapshot's step, time and strains must be those of its row of the index,
+    and its number of disks that of the run (``config.toml``'s ``sample.n_particles``, or
+    else that of the first snapshot): a snapshot copied in from another run, or over
+    another snapshot, contradicts one of them. A run without an index (snapshots made by
+    hand) has nothing to check against. Unreadable snapshots are left to the reader
+    that names them.
+
+    Raises
+    ------
+    InputError
+        One sentence naming the first snapshot that does not belong (and how many more).
+    """
+    import pandas as pd
+
+    run = Path(run_dir)
+    frame = read_snapshot_index(run)
+    if frame is None or not len(frame):
+        return
+    expected_n = None
+    config = run / CONFIG
+    if config.is_file():
+        import tomllib
+
+        try:
+            expected_n = int(tomllib.loads(config.read_text(encoding="utf-8"))
+                             ["sample"]["n_particles"])
+        except (OSError, ValueError, KeyError, TypeError, tomllib.TOMLDecodeError):
+            expected_n = None
+    columns = {c: pd.to_numeric(frame[c], errors="coerce").to_numpy(np.float64)
+               for c in _INDEX_SCALARS if c in frame.columns}
+    bad = []
+    for k, name in enumerate(frame["file"]):
+        path = run / SNAPSHOTS_DIR / str(name)
+        facts = _snapshot_facts(path)
+        if facts is None:
+            continue
+        if expected_n is None:
+            expected_n = facts["n"]
+        wrong = []
+        if facts["n"] != expected_n:
+            wrong.append(f"{facts['n']} disks where the run has {expected_n}")
+        for key, values in columns.items():
+            want, got = values[k], facts.get(key)
+            if got is None or not (np.isfinite(want) and np.isfinite(got)):
+                continue
+            if abs(got - want) > _INDEX_RTOL * max(abs(want), abs(got), 1e-300):
+                wrong.append(f"{key.replace('_', ' ')} {got:.6g} where the index has "
+                             f"{want:.6g}")
+        if wrong:
+            bad.append((path, wrong))
+    if bad:
+        path, wrong = bad[0]
+        more = f" ({len(bad) - 1} more snapshots do not either)" if len(bad) > 1 else ""
+        raise InputError(f"is not the snapshot that {SNAPSHOT_INDEX} lists: it holds "
+                         f"{', '.join(wrong[:2])}{more}; a file copied in from another run? "
+                         "restore the run's own snapshot (or rerun the simulation)", path)
 
 
 def list_snapshots(run_dir, *, empty_ok=False):
