@@ -11,6 +11,7 @@ can: a checkpoint, the table of the images done). Anything else escaping is a bu
 mesoloop and keeps its traceback.
 """
 
+import math
 import os
 import signal
 import sys
@@ -68,6 +69,52 @@ def _default_jobs():
     return default_jobs()
 
 
+def _checked(gt=None, ge=None, le=None, lt=None, spec=None):
+    """A click callback that refuses a value outside its bounds before any work, naming
+    the option: finite numbers only, within ``gt``/``ge``/``le``/``lt``, or within the
+    spec of the configuration's parameter ``spec`` (``"section.key"``), the one rule."""
+
+    def check(ctx, param, value):
+        if value is None:
+            return value
+        name = max(param.opts, key=len)
+        if spec is not None:
+            from .config import check_value
+
+            return check_value(spec, value, source=name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise InputError(f"must be a finite number, got {value}", name)
+        if not ((gt is None or value > gt) and (ge is None or value >= ge)
+                and (le is None or value <= le) and (lt is None or value < lt)):
+            from .config import Spec
+
+            raise InputError(f"must be {Spec('', ge=ge, gt=gt, le=le, lt=lt).bounds_text()}, "
+                             f"got {value:g}", name)
+        return value
+
+    return check
+
+
+def _jobs(ctx, param, value):
+    """``--jobs``: at least 1; more processes than cores are capped, with a warning (6
+    processes on 2 cores ran 6 times slower than one)."""
+    if value is None:
+        return value
+    if value < 1:
+        raise InputError(f"must be at least 1, got {value}", "--jobs")
+    cores = _default_jobs()
+    if value > cores:
+        click.echo(f"mesoloop: warning: --jobs {value} is more than the {cores} cores this "
+                   f"process may use; using {cores}", err=True)
+        return cores
+    return value
+
+
+def _pct(value):
+    """A fraction as a percentage for the console: ``n/a`` where it is undefined."""
+    return f"{100 * value:.1f}%" if math.isfinite(value) else "n/a"
+
+
 def _progress_option(func):
     """``--progress/--no-progress``, the same on every long command."""
     return click.option("--progress/--no-progress", default=True, show_default=True,
@@ -80,8 +127,9 @@ def _jobs_options(func):
                         help="Send the work to this dask.distributed scheduler "
                              "(mesoloop[dask]); the folder must be shared with the "
                              "workers.")(func)
-    return click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
-                        help="Processes on this machine (default: all cores).")(func)
+    return click.option("--jobs", "-j", type=int, default=None, callback=_jobs,
+                        help="Processes on this machine (default: all cores; more than "
+                             "the cores are capped).")(func)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -202,7 +250,7 @@ def network(out, allow_crossings, **inputs):
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
                f"{s['n_rattlers']} rattlers; Z = {s['coordination_number']:.3f} "
                f"(mechanical {s['mechanical_coordination_number']:.3f})")
-    click.echo(f"{s['n_loops']} loops: " + ", ".join(f"{k} {100 * v:.1f}%"
+    click.echo(f"{s['n_loops']} loops: " + ", ".join(f"{k} {_pct(v)}"
                                                       for k, v in nf.items()))
     click.echo(f"Euler {eu['formula']}: expected {eu['expected']}, "
                f"{'holds' if eu['holds'] else 'DOES NOT HOLD'}")
@@ -217,14 +265,17 @@ def network(out, allow_crossings, **inputs):
 @_network_inputs
 @click.option("-o", "--out", required=True, type=click.Path(dir_okay=False),
               help="Image file (.png, .tif, .tiff).")
-@click.option("--px-per-m", type=float, default=None, help="Scale in pixels per metre.")
-@click.option("--px-per-diameter", type=float, default=None,
+@click.option("--px-per-m", type=float, default=None, callback=_checked(gt=0),
+              help="Scale in pixels per metre.")
+@click.option("--px-per-diameter", type=float, default=None, callback=_checked(gt=0, le=1000),
               help="Scale in pixels per mean particle diameter (default 20).")
 @click.option("--line-width", type=float, default=2.0, show_default=True,
+              callback=_checked(gt=0, le=1000),
               help="Line width in pixels (of the mean force with --width-by-force).")
 @click.option("--width-by-force", is_flag=True, help="Line width proportional to normal force.")
 @click.option("--antialias/--no-antialias", default=True, show_default=True)
-@click.option("--margin", type=int, default=10, show_default=True, help="Border in pixels.")
+@click.option("--margin", type=int, default=10, show_default=True, callback=_checked(ge=0),
+              help="Border in pixels.")
 def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias, margin,
            **inputs):
     """Draw a contact-network image (lines between the centres of touching particles)."""
@@ -254,21 +305,21 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               help="Output folder for pca.json, regression.json and the tables as CSV.")
 @click.option("--method", default=None,
               help="Use only rows whose 'method' column is this (e.g. graph or image).")
-@click.option("--min-axial-strain", type=float, default=None,
+@click.option("--min-axial-strain", type=float, default=None, callback=_checked(),
               help="Keep rows with axial strain >= this (in the table's unit).")
-@click.option("--max-axial-strain", type=float, default=None,
+@click.option("--max-axial-strain", type=float, default=None, callback=_checked(),
               help="Keep rows with axial strain <= this (the paper: 0.02, its hardening stage).")
-@click.option("--components", type=int, default=None,
+@click.option("--components", type=int, default=None, callback=_checked(ge=1),
               help="Number of principal components to keep (the paper keeps 3).")
-@click.option("--min-eigenvalue", type=float, default=None,
+@click.option("--min-eigenvalue", type=float, default=None, callback=_checked(ge=0),
               help="Keep components with eigenvalue above this (the default rule, with 1).")
-@click.option("--cumulative-pct", type=float, default=None,
+@click.option("--cumulative-pct", type=float, default=None, callback=_checked(gt=0, le=100),
               help="Keep the fewest components whose cumulative variance reaches this percent.")
 @click.option("--strain-percent", is_flag=True,
               help="Regress strains in percent (x100), as the paper's eqs. 13-14 do.")
-@click.option("--max-iter", type=int, default=25, show_default=True,
+@click.option("--max-iter", type=int, default=25, show_default=True, callback=_checked(ge=1),
               help="Most varimax sweeps (SPSS's default is 25).")
-@click.option("--tol", type=float, default=1e-5, show_default=True,
+@click.option("--tol", type=float, default=1e-5, show_default=True, callback=_checked(gt=0),
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
 def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components,
               min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol):
@@ -319,7 +370,7 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
 @click.option("--invert/--no-invert", default=None,
               help="Lines are light on dark (--invert) or dark on light (--no-invert); "
                    "detected by default.")
-@click.option("--px-per-m", type=float, default=None,
+@click.option("--px-per-m", type=float, default=None, callback=_checked(gt=0),
               help="Image scale, for areas in m^2 (default: the scale stored in images that "
                    "mesoloop rendered).")
 @click.option("--bends", is_flag=True,
@@ -330,23 +381,25 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
               help="Also run FAST, Harris and SUSAN on Image III (compare.png).")
 @click.option("--include-border", is_flag=True,
               help="Count loops cut by the image border in the statistics.")
-@click.option("--min-area", type=int, default=8, show_default=True,
+@click.option("--min-area", type=int, default=8, show_default=True, callback=_checked(ge=0),
               help="Loop interiors under this many pixels are noise specks.")
-@click.option("--probe", type=int, default=2, show_default=True,
+@click.option("--probe", type=int, default=2, show_default=True, callback=_checked(ge=1),
               help="Q-Y probe distance d in pixels.")
-@click.option("--flatten", type=int, default=None, metavar="PX",
+@click.option("--flatten", type=int, default=None, metavar="PX", callback=_checked(ge=1),
               help="Even out uneven illumination first (background window in pixels, "
                    "more than twice the line width).")
 @click.option("--truth", type=click.Path(exists=True),
               help="Contact data of the image (a snapshot .npz, or a folder with "
                    "<stem>.npz): adds evaluation.json/csv and corner scores.")
-@click.option("--truth-px-per-m", type=float, default=None,
+@click.option("--truth-px-per-m", type=float, default=None, callback=_checked(gt=0),
               help="Scale the image was rendered at (as for 'mesoloop render'); not needed "
                    "for images that mesoloop wrote, which hold their pixel mapping.")
 @click.option("--truth-px-per-diameter", type=float, default=None,
+              callback=_checked(gt=0, le=1000),
               help="Scale in px per mean diameter the image was rendered at (default 20; "
                    "not needed for images that mesoloop wrote).")
 @click.option("--truth-margin", type=int, default=10, show_default=True,
+              callback=_checked(ge=0),
               help="Margin in pixels the image was rendered with.")
 @_progress_option
 @_jobs_options
@@ -383,7 +436,7 @@ def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_bord
 
     for row in rows:
         click.echo(f"{row['stem']}: {row['n_loops']} loops ({row['sides_definition']} "
-                   "sides): " + ", ".join(f"{t} {100 * row[c]:.1f}%"
+                   "sides): " + ", ".join(f"{t} {_pct(row[c])}"
                                           for t, c in zip(LOOP_TYPES, NUMBER_COLUMNS)))
     if rows:
         click.echo(f"wrote {len(rows)} image(s) to {out} (indexes.csv)")
@@ -405,10 +458,13 @@ def _dem_options(func):
         click.option("--preset", "preset_name", type=click.Choice(["paper", "demo"]),
                      default=None,
                      help="Parameter set (default: paper, or the --config file's preset)."),
-        click.option("--particles", type=int, default=None, help="Number of disks."),
+        click.option("--particles", type=int, default=None,
+                     callback=_checked(spec="sample.n_particles"), help="Number of disks."),
         click.option("--max-axial-strain", type=float, default=None,
+                     callback=_checked(spec="protocol.max_axial_strain"),
                      help="Stop at this axial strain."),
-        click.option("--seed", type=int, default=None, help="Seed of the random sample."),
+        click.option("--seed", type=int, default=None, callback=_checked(spec="sample.seed"),
+                     help="Seed of the random sample."),
         click.option("--config", "config_file", type=click.Path(dir_okay=False),
                      default=None,
                      help="TOML parameter file (any subset of the sections of "
@@ -447,6 +503,8 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
             raise InputError("a resumed run keeps its RUN/config.toml; give only "
                              "--max-steps", "--resume")
         return None
+    if start_from is not None:
+        _start_from_count(start_from, particles, config_file, sets)
     overrides = {}
     if particles is not None:
         overrides.setdefault("sample", {})["n_particles"] = particles
@@ -455,6 +513,38 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
     if max_axial_strain is not None:
         overrides.setdefault("protocol", {})["max_axial_strain"] = max_axial_strain
     return resolve_config(preset_name, config_file, overrides, sets)
+
+
+def _start_from_count(start_from, particles, config_file, sets):
+    """Refuse a number of disks given beside ``--start-from`` that its packing does not
+    have (the packing's count would silently win)."""
+    from .config import parse_set
+
+    given = []
+    if particles is not None:
+        given.append((particles, "--particles"))
+    n_set = parse_set(sets).get("sample", {}).get("n_particles")
+    if n_set is not None:
+        given.append((n_set, "--set sample.n_particles"))
+    if config_file is not None:
+        import tomllib
+
+        try:
+            text = open(config_file, "rb").read().decode("utf-8")
+            n_file = tomllib.loads(text).get("sample", {}).get("n_particles")
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+            n_file = None  # the configuration's reader names the problem
+        if n_file is not None:
+            given.append((n_file, f"{config_file} (sample.n_particles)"))
+    if not given:
+        return
+    from .rundir import read_snapshot_arrays
+
+    n = len(read_snapshot_arrays(start_from)["radius"])
+    for value, where in given:
+        if value != n:
+            raise InputError(f"holds {n} disks, but {where} asks for {value}; a run started "
+                             "from a packing has its disks: give one of them", start_from)
 
 
 def _under_mpi(ranks, engine, run_dir, resume):
@@ -569,9 +659,10 @@ def export_cmd(sources, out, fmt):
 @click.option("--images/--no-images", default=True, show_default=True,
               help="Also render each snapshot and recognise its loops from the image.")
 @click.option("--px-per-diameter", type=float, default=20.0, show_default=True,
-              help="Rendering scale of the images.")
+              callback=_checked(gt=0, le=1000), help="Rendering scale of the images.")
 @click.option("--line-width", type=float, default=2.0, show_default=True,
-              help="Line width of the images in pixels.")
+              callback=_checked(gt=0), help="Line width of the images in pixels (below half "
+              "of --px-per-diameter).")
 @_jobs_options
 @_progress_option
 def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
@@ -581,6 +672,12 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 
     A rerun after an interruption redoes only the snapshots whose results are missing.
     """
+    if images and line_width >= px_per_diameter / 2:
+        # a line half a diameter wide closes the smallest loops (a triangle of touching
+        # disks has an inradius of 0.29 diameters): the images would show none
+        raise InputError(f"must be below half of --px-per-diameter ({px_per_diameter:g} / 2 "
+                         f"= {px_per_diameter / 2:g} px), or lines close the smallest loops, "
+                         f"got {line_width:g}", "--line-width")
     if fmt is not None:
         from .network.formats import parse_options
         from .series import analyse_series
@@ -614,8 +711,9 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
               help="Indexes of this method in the statistics and figures "
                    "(default: image, else graph_junctions).")
 @click.option("--max-axial-strain", type=float, default=0.02, show_default=True,
+              callback=_checked(gt=0),
               help="Statistics on rows up to this axial strain (the hardening stage).")
-@click.option("--components", type=int, default=3, show_default=True)
+@click.option("--components", type=int, default=3, show_default=True, callback=_checked(ge=1))
 @click.option("--no-stats", is_flag=True, help="Only draw the report from existing files.")
 def report(run, method, max_axial_strain, components, no_stats):
     """Statistics (RUN/stats/) and the HTML report (RUN/report.html) of RUN."""

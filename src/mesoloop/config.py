@@ -377,7 +377,8 @@ def _coerce(value, kind, name, source):
     """``value`` as the annotated type ``kind``: TOML integers stay integers."""
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
+            # an integral float of a TOML file, where a float is still exact (2**53)
+            if isinstance(value, float) and value.is_integer() and abs(value) <= 2.0 ** 53:
                 return int(value)
             raise InputError(f"{name} must be an integer, got {value!r}", source)
         return value
@@ -537,11 +538,15 @@ def parse_set(items, source="--set"):
         name = name.strip()
         if not eq or "." not in name:
             raise InputError(f"expected section.key=value, got {item!r}", source)
-        spec_of(name)  # unknown sections and keys are named here
+        _, kind = spec_of(name)  # unknown sections and keys are named here
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()
+        if kind is int and isinstance(value, float):
+            # taken from the text, never through a float (1e30 is no integer of a run)
+            raise InputError(f"{name} must be an integer, got {text.strip()} (integers are "
+                             "written as digits, without a point or an exponent)", source)
         section, _, key = name.partition(".")
         out.setdefault(section, {})[key] = value
     return out
@@ -566,12 +571,29 @@ def resolve_config(preset_name=None, config_file=None, overrides=None, sets=()):
     DEMConfig
     """
     base = preset(preset_name) if preset_name else None
+    if preset_name and config_file:
+        own = _file_preset(config_file)
+        if own is not None and own != preset_name:
+            # two presets named: neither may silently win
+            raise InputError(f"names preset = {own!r}, and --preset {preset_name} was given "
+                             "too; give one of them (remove the file's preset line or the "
+                             "option)", config_file)
     config = load_config(config_file, base=base) if config_file else (base or preset("paper"))
     if overrides:
         config = replace_values(config, overrides, source="overrides")
     if sets:
         config = replace_values(config, parse_set(sets), source="--set")
     return config
+
+
+def _file_preset(path):
+    """The ``preset`` a TOML parameter file names (as written), or None."""
+    try:
+        values = tomllib.loads(Path(path).read_bytes().decode("utf-8"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return None  # load_config names what is wrong with the file
+    name = values.get("preset")
+    return None if name is None else str(name)
 
 
 def parameter_table():

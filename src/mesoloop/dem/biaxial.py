@@ -39,6 +39,7 @@ repeats the history of a run that was never stopped, bit for bit.
 """
 
 import math
+import os
 import signal
 import threading
 import time
@@ -203,14 +204,94 @@ def system_from_config(config, engine="builtin"):
     return system, rad
 
 
+#: Memory the built-in engine needs per disk (positions, velocities, forces, neighbour and
+#: contact lists with their history): about 825 bytes measured at 100,000 disks (peak
+#: resident size less that of the process before), rounded up.
+BYTES_PER_DISK = 1024
+
+
+def _available_memory():
+    """Bytes of memory this machine has available now (None where it cannot tell)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(n_particles, source="sample.n_particles"):
+    """Refuse a run whose disks would not fit in the memory available (before any work).
+
+    The estimate is :data:`BYTES_PER_DISK` per disk; a run that needs more than the
+    machine has available now would end in a memory error (or in swapping) after a
+    long placement.
+    """
+    need = int(n_particles) * BYTES_PER_DISK
+    have = _available_memory()
+    if have is not None and need > have:
+        raise InputError(f"{int(n_particles):,} disks need about {need / 1e9:.3g} GB of memory "
+                         f"(about {BYTES_PER_DISK} bytes per disk), more than the "
+                         f"{have / 1e9:.3g} GB available here", source)
+
+
 def _read_packing(path):
     """Positions, radii and walls of a snapshot to start the biaxial stage from."""
     arrays = rundir.read_snapshot_arrays(path)
     if "walls" not in arrays:
         raise InputError("has no walls: a packing to load needs x_left, x_right, y_bottom, "
                          "y_top", path)
-    return (np.asarray(arrays["position"], np.float64), np.asarray(arrays["radius"], np.float64),
-            np.asarray(arrays["walls"], np.float64))
+    pos = np.asarray(arrays["position"], np.float64)
+    rad = np.asarray(arrays["radius"], np.float64)
+    walls = np.asarray(arrays["walls"], np.float64)
+    _check_packing(pos, rad, walls, path)
+    return pos, rad, walls
+
+
+def _check_packing(pos, rad, walls, path):
+    """Refuse a packing that no run can start from, naming the file (one sentence)."""
+    from scipy.spatial import cKDTree
+
+    if len(rad) < 2:
+        raise InputError(f"holds {len(rad)} disk(s): a packing needs at least 2", path)
+    if not (np.isfinite(pos).all() and np.isfinite(rad).all() and np.isfinite(walls).all()):
+        raise InputError("holds a coordinate, radius or wall that is not a finite number",
+                         path)
+    if (rad <= 0).any():
+        k = int(np.flatnonzero(rad <= 0)[0])
+        raise InputError(f"disk {k} has radius {rad[k]:g}; radii must be positive", path)
+    width, height = walls[1] - walls[0], walls[3] - walls[2]
+    if not (width > 0 and height > 0):
+        raise InputError(f"its walls (x {walls[0]:g} to {walls[1]:g}, y {walls[2]:g} to "
+                         f"{walls[3]:g}) enclose no box", path)
+    k = int(np.argmax(rad))
+    if 2 * rad[k] >= min(width, height):
+        raise InputError(f"disk {k} (diameter {2 * rad[k]:.4g} m) is larger than its box "
+                         f"({width:.4g} x {height:.4g} m)", path)
+    outside = ((pos[:, 0] < walls[0]) | (pos[:, 0] > walls[1]) | (pos[:, 1] < walls[2])
+               | (pos[:, 1] > walls[3]))
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        raise InputError(f"disk {k} (centre {pos[k, 0]:.6g}, {pos[k, 1]:.6g}) lies outside "
+                         f"its walls (x {walls[0]:.6g} to {walls[1]:.6g}, y {walls[2]:.6g} to "
+                         f"{walls[3]:.6g})", path)
+    # coincident centres (as the network refuses them): no contact normal between them,
+    # and a blow-up at the first step
+    pairs = cKDTree(pos).query_pairs(2e-6 * rad.max(), output_type="ndarray")
+    if len(pairs):
+        gap = np.hypot(*(pos[pairs[:, 0]] - pos[pairs[:, 1]]).T)
+        hit = pairs[gap < 1e-6 * (rad[pairs[:, 0]] + rad[pairs[:, 1]])]
+        if len(hit):
+            i, j = (int(v) for v in hit[np.lexsort(hit.T[::-1])][0])
+            d = float(np.hypot(*(pos[i] - pos[j])))
+            raise InputError(f"disks {i} and {j} have centres {d:.3g} m apart (radii "
+                             f"{rad[i]:.4g} and {rad[j]:.4g} m): coincident disks cannot "
+                             "start a run", path)
 
 
 class _Driver:
@@ -529,13 +610,21 @@ def run_biaxial(config=None, run_dir=None, *, resume=False, max_steps=None, prog
     config = _resolve_relaxation(config, engine)
     p = config.protocol
     # everything that may refuse the input comes before the first write
+    if start_from is None:
+        check_memory(config.sample.n_particles)
     if start_from is not None:
         pos, rad, walls = _read_packing(start_from)
+        check_memory(len(rad), start_from)
         if pos.shape[0] != config.sample.n_particles:
             config = replace_values(config, {"sample": {"n_particles": int(pos.shape[0])}},
                                     source=str(start_from))
         driver = _Driver(config, run_dir, engine, writes)
-        driver.system = make_engine(config, pos, rad, walls, engine, **options)
+        try:
+            driver.system = make_engine(config, pos, rad, walls, engine, **options)
+        except InputError as exc:
+            if exc.source == str(start_from):
+                raise
+            raise InputError(str(exc), start_from) from None  # the file named first
         driver.final_radius = rad.copy()
         driver.scale = 1.0
         driver.system.set_walls(["servo"] * 4, [p.confining_stress] * 4)
