@@ -163,11 +163,22 @@ def read_npz(path, what="npz file"):
     try:
         # our own handle: np.load given a path leaves it open when the zip is broken
         with open(path, "rb") as fh:
+            head = fh.read(6)
+            fh.seek(0)
+            if not head.startswith(b"PK"):
+                # numpy would take any other file for a pickle and advise loading it
+                # unsafely (allow_pickle): say what the file is not instead
+                what_is = "it is empty" if not head else (
+                    "it holds a single numpy array (.npy)" if head == b"\x93NUMPY"
+                    else "it does not begin as a zip archive does")
+                raise InputError(f"is not a {what} (an .npz file): {what_is}", path)
             data = np.load(fh, allow_pickle=False)
             if not isinstance(data, np.lib.npyio.NpzFile):
                 raise ValueError("it holds a single array, not an npz archive")
             with data:
                 return {k: data[k] for k in data.files}
+    except InputError:
+        raise
     except (zipfile.BadZipFile, zlib.error, EOFError, KeyError) as exc:
         raise InputError(f"is not a readable {what}: the file is truncated or corrupt "
                          f"({exc or type(exc).__name__})", path) from None

@@ -227,6 +227,7 @@ def index_table_from_frame(frame, source="<table>", method=None):
     macro = pd.DataFrame({c: cols[c] for c in MACRO_COLUMNS if c in cols})
     label_names = [c for c in ("snapshot", "method") if c in frame.columns]
     labels = frame[label_names].reset_index(drop=True)
+    _refuse_repeats(labels, idx, macro, file_rows, source)
     if "axial_strain" in macro.columns:
         labels = labels.assign(axial_strain=macro["axial_strain"].to_numpy())
     return IndexTable(
@@ -239,6 +240,30 @@ def index_table_from_frame(frame, source="<table>", method=None):
         file=file,
         selection=selection,
     )
+
+
+def _refuse_repeats(labels, idx, macro, file_rows, source):
+    """Refuse a table that holds a row twice: a (snapshot, method) pair given twice, or,
+    without a snapshot column, a row whose every value repeats an earlier one. The
+    statistics count each row as an observation: a table given twice would halve the
+    p-values without a word."""
+    if "snapshot" in labels.columns:
+        keys = labels[[c for c in ("snapshot", "method") if c in labels.columns]].astype(str)
+        what = "snapshot and method" if "method" in keys.columns else "snapshot"
+    else:
+        keys = pd.concat([idx, macro], axis=1)
+        what = "values"
+    dup = keys.duplicated(keep=False).to_numpy()
+    if dup.any():
+        first = int(np.flatnonzero(dup)[0])
+        same = np.flatnonzero((keys == keys.iloc[first]).all(axis=1).to_numpy())
+        n_rep = int(keys.duplicated().sum())
+        shown = ", ".join(f"{c} {keys.iat[first, k]}" for k, c in enumerate(keys.columns)) \
+            if what != "values" else "all values equal"
+        raise InputError(f"data rows {file_rows[same[0]]} and {file_rows[same[1]]} are the "
+                         f"same observation ({shown}; {n_rep} repeated row(s) in all): each "
+                         "row counts once in the statistics, so a repeated one would make "
+                         "them look surer than they are; remove the repeats", source=source)
 
 
 def read_index_table(path, method=None):
@@ -265,6 +290,13 @@ def read_index_table(path, method=None):
     """
     frame = _read_csv(path)
     return index_table_from_frame(frame, source=str(path), method=method)
+
+
+def _strain_range(lo, hi):
+    """A strain range in words: ``in [0.001, 0.02]``, ``at most 0.02``, ``at least 0.001``."""
+    if lo is not None and hi is not None:
+        return f"in [{float(lo):g}, {float(hi):g}]"
+    return f"at most {float(hi):g}" if hi is not None else f"at least {float(lo):g}"
 
 
 def select_rows(table, min_axial_strain=None, max_axial_strain=None):
@@ -303,9 +335,10 @@ def select_rows(table, min_axial_strain=None, max_axial_strain=None):
     if max_axial_strain is not None:
         hi = float(max_axial_strain)
         keep &= eps <= hi + 1e-9 * max(abs(hi), 1e-12)
+    bounds = _strain_range(min_axial_strain, max_axial_strain)
     if not keep.any():
         raise InputError(
-            f"no row has an axial strain in [{min_axial_strain}, {max_axial_strain}] "
+            f"no row has an axial strain {bounds} "
             f"(the column spans {eps.min():g} to {eps.max():g})",
             source=table.source,
         )
@@ -313,8 +346,7 @@ def select_rows(table, min_axial_strain=None, max_axial_strain=None):
     def sub(frame):
         return frame.loc[keep].reset_index(drop=True)
 
-    selection = table.selection + (
-        f"with axial strain in [{min_axial_strain}, {max_axial_strain}]",)
+    selection = table.selection + (f"with axial strain {bounds}",)
     file = table.file or table.source
     return IndexTable(
         indexes=sub(table.indexes),
