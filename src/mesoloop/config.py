@@ -373,6 +373,14 @@ def spec_of(name):
     return fields[key].metadata["spec"], typing.get_type_hints(cls)[key]
 
 
+def _shown(value):
+    """``value`` for a message: a numpy scalar as the number it is (``inf``, not
+    ``np.float64(inf)``), text quoted."""
+    if hasattr(value, "item") and getattr(value, "shape", None) == ():
+        value = value.item()
+    return repr(value) if isinstance(value, str) else str(value)
+
+
 def _coerce(value, kind, name, source):
     """``value`` as the annotated type ``kind``: TOML integers stay integers."""
     if kind is int:
@@ -380,15 +388,15 @@ def _coerce(value, kind, name, source):
             # an integral float of a TOML file, where a float is still exact (2**53)
             if isinstance(value, float) and value.is_integer() and abs(value) <= 2.0 ** 53:
                 return int(value)
-            raise InputError(f"{name} must be an integer, got {value!r}", source)
+            raise InputError(f"{name} must be an integer, got {_shown(value)}", source)
         return value
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"{name} must be a number, got {value!r}", source)
+            raise InputError(f"{name} must be a number, got {_shown(value)}", source)
         return float(value)
     if kind is str:
         if not isinstance(value, str):
-            raise InputError(f"{name} must be a string, got {value!r}", source)
+            raise InputError(f"{name} must be a string, got {_shown(value)}", source)
         return value
     raise TypeError(kind)  # a field type this module does not know: a bug here
 
@@ -413,7 +421,7 @@ def check_value(name, value, source="config"):
     if spec.choices is not None:
         if value not in spec.choices:
             raise InputError(f"{name} must be " + " or ".join(repr(c) for c in spec.choices)
-                             + f", got {value!r}", source)
+                             + f", got {_shown(value)}", source)
         return value
     if kind is str:
         return value
