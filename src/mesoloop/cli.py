@@ -11,13 +11,16 @@ can: a checkpoint, the table of the images done). Anything else escaping is a bu
 mesoloop and keeps its traceback.
 """
 
+import contextlib
 import math
 import os
+import re
 import signal
 import sys
 
 import click
 
+from .config import AnalysisConfig
 from .errors import BlowUpError, InputError, WriteError
 
 __all__ = ["main"]
@@ -61,6 +64,29 @@ class _Group(click.Group):
             sys.exit(143)
         finally:
             signal.signal(signal.SIGTERM, previous)
+
+
+#: The library's parameters by the flags that give them here: an error names ``fmt=``
+#: (a Python user's word), the command line says ``--format``.
+_FLAGS = {"fmt": "--format", "inputs": "INPUT", "options": "--option", "items": "--option",
+          "frame": "--frame", "step": "--step", "particles": "--particles",
+          "contacts": "--contacts", "lammps_dump": "--lammps-dump",
+          "lammps_contacts": "--lammps-contacts", "rigidlibrary": "--rigidlibrary",
+          "snapshot": "--snapshot", "periodic": "--periodic"}
+_PARAMETER = re.compile(r"(?<![\w-])(" + "|".join(_FLAGS) + r")=(?![\w(\[])")
+
+
+@contextlib.contextmanager
+def _in_flags():
+    """An InputError that names the library's parameters (``fmt=``) names the flags."""
+    try:
+        yield
+    except InputError as exc:
+        def flags(text):
+            return _PARAMETER.sub(lambda m: _FLAGS[m.group(1)], text)
+
+        raise InputError(flags(exc.reason),
+                         None if exc.source is None else flags(exc.source)) from None
 
 
 def _default_jobs():
@@ -163,7 +189,8 @@ def _network_inputs(func):
                           "yade, rigidlibrary, snapshot (docs/formats.md). Inputs may be "
                           "glob patterns (quote them)."),
         click.option("--frame", type=int, default=None,
-                     help="Frame of a multi-frame input, 0-based (default -1: the last)."),
+                     help="Frame of a multi-frame input, 0-based (default: the last; a "
+                          "RigidLibrary folder of several frames needs --frame or --step)."),
         click.option("--step", type=int, default=None,
                      help="Pick the frame by its timestep (not with --frame)."),
         click.option("--option", "format_options", multiple=True, metavar="KEY=VALUE",
@@ -191,6 +218,7 @@ def _network_inputs(func):
     return func
 
 
+@_in_flags()
 def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrary, snapshot,
                   example, periodic, fmt=None, inputs=(), frame=None, step=None,
                   format_options=()):
@@ -209,10 +237,11 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
         options = parse_options(fmt, format_options)
         if periodic is not None:
             options["cell"] = tuple(periodic)
-        return read_frame(fmt, list(inputs), frame=-1 if frame is None else frame,
-                          step=step, **options)
-    if frame is not None or step is not None or format_options:
-        raise InputError("--frame, --step and --option go with --format", "--format")
+        # no --frame: the last frame, but a RigidLibrary folder of frames is not guessed
+        return read_frame(fmt, list(inputs), frame=frame, step=step, **options)
+    if format_options or (frame is not None or step is not None) and rigidlibrary is None:
+        raise InputError("--frame, --step and --option go with --format (--frame and "
+                         "--step with --rigidlibrary too)", "--format")
     if example:
         if any(x is not None for x in (particles, contacts, lammps_dump, rigidlibrary,
                                        snapshot)):
@@ -220,7 +249,7 @@ def _load_network(particles, contacts, lammps_dump, lammps_contacts, rigidlibrar
         particles, contacts = example_files()
     return read_network(particles=particles, contacts=contacts, lammps_dump=lammps_dump,
                         lammps_contacts=lammps_contacts, rigidlibrary=rigidlibrary,
-                        snapshot=snapshot, periodic=periodic)
+                        snapshot=snapshot, periodic=periodic, frame=frame, step=step)
 
 
 @main.command()
@@ -267,10 +296,12 @@ def network(out, allow_crossings, **inputs):
               help="Image file (.png, .tif, .tiff).")
 @click.option("--px-per-m", type=float, default=None, callback=_checked(gt=0),
               help="Scale in pixels per metre.")
-@click.option("--px-per-diameter", type=float, default=None, callback=_checked(gt=0, le=1000),
-              help="Scale in pixels per mean particle diameter (default 20).")
-@click.option("--line-width", type=float, default=2.0, show_default=True,
-              callback=_checked(gt=0, le=1000),
+@click.option("--px-per-diameter", type=float, default=None,
+              callback=_checked(spec="analysis.px_per_diameter"),
+              help="Scale in pixels per mean particle diameter (default "
+                   f"{AnalysisConfig.px_per_diameter:g}).")
+@click.option("--line-width", type=float, default=AnalysisConfig.line_width, show_default=True,
+              callback=_checked(spec="analysis.line_width"),
               help="Line width in pixels (of the mean force with --width-by-force).")
 @click.option("--width-by-force", is_flag=True, help="Line width proportional to normal force.")
 @click.option("--antialias/--no-antialias", default=True, show_default=True)
@@ -317,9 +348,11 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               help="Keep the fewest components whose cumulative variance reaches this percent.")
 @click.option("--strain-percent", is_flag=True,
               help="Regress strains in percent (x100), as the paper's eqs. 13-14 do.")
-@click.option("--max-iter", type=int, default=25, show_default=True, callback=_checked(ge=1),
+@click.option("--max-iter", type=int, default=AnalysisConfig.varimax_max_iter,
+              show_default=True, callback=_checked(spec="analysis.varimax_max_iter"),
               help="Most varimax sweeps (SPSS's default is 25).")
-@click.option("--tol", type=float, default=1e-5, show_default=True, callback=_checked(gt=0),
+@click.option("--tol", type=float, default=AnalysisConfig.varimax_tol, show_default=True,
+              callback=_checked(spec="analysis.varimax_tol"),
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
 def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components,
               min_eigenvalue, cumulative_pct, strain_percent, max_iter, tol):
@@ -381,9 +414,11 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
               help="Also run FAST, Harris and SUSAN on Image III (compare.png).")
 @click.option("--include-border", is_flag=True,
               help="Count loops cut by the image border in the statistics.")
-@click.option("--min-area", type=int, default=8, show_default=True, callback=_checked(ge=0),
+@click.option("--min-area", type=int, default=AnalysisConfig.min_area, show_default=True,
+              callback=_checked(spec="analysis.min_area"),
               help="Loop interiors under this many pixels are noise specks.")
-@click.option("--probe", type=int, default=2, show_default=True, callback=_checked(ge=1),
+@click.option("--probe", type=int, default=AnalysisConfig.probe, show_default=True,
+              callback=_checked(spec="analysis.probe"),
               help="Q-Y probe distance d in pixels.")
 @click.option("--flatten", type=int, default=None, metavar="PX", callback=_checked(ge=1),
               help="Even out uneven illumination first (background window in pixels, "
@@ -395,9 +430,10 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
               help="Scale the image was rendered at (as for 'mesoloop render'); not needed "
                    "for images that mesoloop wrote, which hold their pixel mapping.")
 @click.option("--truth-px-per-diameter", type=float, default=None,
-              callback=_checked(gt=0, le=1000),
-              help="Scale in px per mean diameter the image was rendered at (default 20; "
-                   "not needed for images that mesoloop wrote).")
+              callback=_checked(spec="analysis.px_per_diameter"),
+              help="Scale in px per mean diameter the image was rendered at (default "
+                   f"{AnalysisConfig.px_per_diameter:g}; not needed for images that "
+                   "mesoloop wrote).")
 @click.option("--truth-margin", type=int, default=10, show_default=True,
               callback=_checked(ge=0),
               help="Margin in pixels the image was rendered with.")
@@ -471,8 +507,8 @@ def _dem_options(func):
                           "RUN/config.toml)."),
         click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
                      help="Set one parameter (repeatable), e.g. --set "
-                          "contact.friction=0.3; applied after --config and the options "
-                          "above."),
+                          "contact.friction=0.3 (with run also analysis.KEY=VALUE); "
+                          "applied after --config and the options above."),
         click.option("--engine", type=click.Choice(["builtin", "lammps"]), default=None,
                      help="The DEM engine: ours (builtin, the default), or LAMMPS "
                           "(mesoloop[lammps]; under MPI for runs that outgrow one "
@@ -499,7 +535,7 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
 
     given = [preset_name, particles, max_axial_strain, seed, config_file, start_from]
     if resume:
-        if any(v is not None for v in given) or sets:
+        if any(v is not None for v in given) or _dem_sets(sets):
             raise InputError("a resumed run keeps its RUN/config.toml; give only "
                              "--max-steps", "--resume")
         return None
@@ -545,6 +581,49 @@ def _start_from_count(start_from, particles, config_file, sets):
         if value != n:
             raise InputError(f"holds {n} disks, but {where} asks for {value}; a run started "
                              "from a packing has its disks: give one of them", start_from)
+
+
+def _dem_sets(sets):
+    """The ``--set`` items that are the simulation's (not ``analysis.KEY=VALUE``)."""
+    from .config import ANALYSIS
+
+    return [item for item in sets if not str(item).strip().startswith(f"{ANALYSIS}.")]
+
+
+def _analysis_options(func):
+    """``--config`` and ``--set`` for the analysis' parameters (``[analysis]``), shared by
+    the commands that analyse a run (``analyse``, ``report``)."""
+    func = click.option("--set", "sets", multiple=True, metavar="analysis.KEY=VALUE",
+                        help="Set one analysis parameter (repeatable), e.g. --set "
+                             "analysis.px_per_diameter=16 on analyse, --set "
+                             "analysis.n_components=4 on report; applied after --config and "
+                             "the run's own RUN/config.toml (docs/pipeline.md lists "
+                             "them).")(func)
+    return click.option("--config", "config_file", type=click.Path(dir_okay=False),
+                        default=None,
+                        help="TOML file whose [analysis] table sets the analysis "
+                             "parameters.")(func)
+
+
+def _analysis(base, config_file, sets, stage=None, **options):
+    """The analysis parameters of a command: ``options`` maps each shorthand option to its
+    ``(key, value)``, None when not given."""
+    from .config import resolve_analysis
+
+    return resolve_analysis(base=base, config_file=config_file, options=options, sets=sets,
+                            stage=stage)
+
+
+def _check_lines(analysis):
+    """Refuse a line width that closes the smallest loops of the images: a triangle of
+    touching disks has an inradius of 0.29 diameters, so lines half a diameter wide leave
+    no loop to recognise."""
+    half = analysis.px_per_diameter / 2
+    if analysis.images and analysis.line_width >= half:
+        raise InputError(f"must be below half of the rendering scale (px_per_diameter "
+                         f"{analysis.px_per_diameter:g} / 2 = {half:g} px), or lines close "
+                         f"the smallest loops, got {analysis.line_width:g}",
+                         "--line-width / analysis.line_width")
 
 
 def _under_mpi(ranks, engine, run_dir, resume):
@@ -601,6 +680,9 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
     run_dir = resume if resume is not None else out
     if run_dir is None:
         raise InputError("a run directory is needed", "-o")
+    if len(_dem_sets(sets)) != len(sets):
+        raise InputError("analysis parameters are set on analyse, report or run, not on "
+                         "simulate", "--set")
     config = _dem_config(resume is not None, preset_name, config_file, particles, seed,
                          max_axial_strain, sets, start_from)
     res = run_biaxial(config, run_dir, resume=resume is not None, max_steps=max_steps,
@@ -636,7 +718,8 @@ def export_cmd(sources, out, fmt):
             if len(sources) != 1:
                 raise InputError("one snapshot per file; write several to a .pvd "
                                  "collection", "-o")
-            path = export_snapshot(sources[0], out, fmt, claim=folder.claim)
+            with _in_flags():
+                path = export_snapshot(sources[0], out, fmt, claim=folder.claim)
     click.echo(f"wrote {path}")
 
 
@@ -656,38 +739,44 @@ def export_cmd(sources, out, fmt):
                    "volumetric_strain, q, joined to the frames by step.")
 @click.option("--option", "format_options", multiple=True, metavar="KEY=VALUE",
               help="With --format: a reader option of the format (repeatable).")
-@click.option("--images/--no-images", default=True, show_default=True,
-              help="Also render each snapshot and recognise its loops from the image.")
-@click.option("--px-per-diameter", type=float, default=20.0, show_default=True,
-              callback=_checked(gt=0, le=1000), help="Rendering scale of the images.")
-@click.option("--line-width", type=float, default=2.0, show_default=True,
-              callback=_checked(gt=0), help="Line width of the images in pixels (below half "
-              "of --px-per-diameter).")
+@click.option("--images/--no-images", default=None,
+              help="Also render each snapshot and recognise its loops from the image "
+                   "(analysis.images; default: yes).")
+@click.option("--px-per-diameter", type=float, default=None,
+              help="Rendering scale of the images (analysis.px_per_diameter; default "
+                   f"{AnalysisConfig.px_per_diameter:g}).")
+@click.option("--line-width", type=float, default=None,
+              help="Line width of the images in pixels (analysis.line_width; default "
+                   f"{AnalysisConfig.line_width:g}).")
+@_analysis_options
 @_jobs_options
 @_progress_option
 def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, line_width,
-            jobs, dask_address, progress):
+            config_file, sets, jobs, dask_address, progress):
     """Loops and indexes of every snapshot of RUN (writes RUN/indexes.csv), or of every
     frame of --format FMT INPUT... (writes OUT/indexes.csv; then mesoloop report OUT).
 
-    A rerun after an interruption redoes only the snapshots whose results are missing.
+    A rerun after an interruption redoes only the snapshots whose results are missing. The
+    parameters are the run's own (RUN/config.toml, [analysis]) with the options' changes;
+    what ran is recorded there.
     """
-    if images and line_width >= px_per_diameter / 2:
-        # a line half a diameter wide closes the smallest loops (a triangle of touching
-        # disks has an inradius of 0.29 diameters): the images would show none
-        raise InputError(f"must be below half of --px-per-diameter ({px_per_diameter:g} / 2 "
-                         f"= {px_per_diameter / 2:g} px), or lines close the smallest loops, "
-                         f"got {line_width:g}", "--line-width")
+    from .config import read_analysis
+
+    options = {"--images": ("images", images),
+               "--px-per-diameter": ("px_per_diameter", px_per_diameter),
+               "--line-width": ("line_width", line_width)}
     if fmt is not None:
         from .network.formats import parse_options
         from .series import analyse_series
 
         if out is None:
             raise InputError("--format needs -o OUT, the folder to write", "-o")
-        table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
-                               dask=dask_address, images=images, progress=progress,
-                               px_per_diameter=px_per_diameter, line_width=line_width,
-                               **parse_options(fmt, format_options))
+        analysis = _analysis(None, config_file, sets, "analyse", **options)
+        _check_lines(analysis)
+        with _in_flags():
+            table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
+                                   dask=dask_address, progress=progress, analysis=analysis,
+                                   **parse_options(fmt, format_options))
         click.echo(f"{table['snapshot'].nunique()} frames, methods "
                    f"{', '.join(dict.fromkeys(table['method']))}: wrote {out}/indexes.csv")
         return
@@ -698,8 +787,9 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
     from .pipeline import analyse_run
 
     run = inputs[0]
-    table = analyse_run(run, images=images, px_per_diameter=px_per_diameter,
-                        line_width=line_width, progress=progress, jobs=jobs,
+    analysis = _analysis(read_analysis(run), config_file, sets, "analyse", **options)
+    _check_lines(analysis)
+    table = analyse_run(run, analysis=analysis, progress=progress, jobs=jobs,
                         dask=dask_address)
     click.echo(f"{table['snapshot'].nunique()} snapshots, methods "
                f"{', '.join(dict.fromkeys(table['method']))}: wrote {run}/indexes.csv")
@@ -708,21 +798,37 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 @main.command()
 @click.argument("run", type=click.Path(file_okay=False))
 @click.option("--method", default=None,
-              help="Indexes of this method in the statistics and figures "
-                   "(default: image, else graph_junctions).")
-@click.option("--max-axial-strain", type=float, default=0.02, show_default=True,
-              callback=_checked(gt=0),
-              help="Statistics on rows up to this axial strain (the hardening stage).")
-@click.option("--components", type=int, default=3, show_default=True, callback=_checked(ge=1))
+              help="Indexes of this method in the statistics and figures (analysis.method; "
+                   "default: image, else graph_junctions).")
+@click.option("--max-axial-strain", type=float, default=None,
+              help="Statistics on rows up to this axial strain, the hardening stage "
+                   f"(analysis.max_axial_strain; default {AnalysisConfig.max_axial_strain:g}).")
+@click.option("--components", type=int, default=None,
+              help="Principal components kept (analysis.n_components; default "
+                   f"{AnalysisConfig.n_components}).")
 @click.option("--no-stats", is_flag=True, help="Only draw the report from existing files.")
-def report(run, method, max_axial_strain, components, no_stats):
-    """Statistics (RUN/stats/) and the HTML report (RUN/report.html) of RUN."""
+@_analysis_options
+def report(run, method, max_axial_strain, components, no_stats, config_file, sets):
+    """Statistics (RUN/stats/) and the HTML report (RUN/report.html) of RUN.
+
+    The parameters are the run's own (RUN/config.toml, [analysis]) with the options'
+    changes; what ran is recorded there.
+    """
+    from .config import read_analysis
     from .pipeline import run_statistics
     from .report import write_report
 
+    analysis = _analysis(read_analysis(run), config_file, sets, "stats",
+                         **{"--method": ("method", method),
+                            "--max-axial-strain": ("max_axial_strain", max_axial_strain),
+                            "--components": ("n_components", components)})
+    if no_stats and (max_axial_strain is not None or components is not None or sets
+                     or config_file is not None):
+        raise InputError("draws the report from the existing statistics; give only "
+                         "--method with it", "--no-stats")
+    method = None if analysis.method == "auto" else analysis.method
     if not no_stats:
-        res = run_statistics(run, method=method, max_axial_strain=max_axial_strain,
-                             n_components=components)
+        res = run_statistics(run, analysis=analysis)
         p = res.pca
         click.echo(f"statistics on {res.table.n_rows} rows, {p.n_components} components "
                    f"({p.cumulative_pct[p.n_components - 1]:.2f} % of the variance): "
@@ -735,10 +841,12 @@ def report(run, method, max_axial_strain, components, no_stats):
 @_dem_options
 @click.option("--resume", is_flag=True,
               help="Carry on with the simulation in OUT from its checkpoint, then analyse.")
-@click.option("--images/--no-images", default=True, show_default=True,
-              help="Also recognise the loops from rendered images (the paper's technique).")
+@click.option("--images/--no-images", default=None,
+              help="Also recognise the loops from rendered images, the paper's technique "
+                   "(analysis.images; default: yes).")
 @click.option("--method", default=None,
-              help="Indexes used by the statistics (default: image, else graph_junctions).")
+              help="Indexes used by the statistics (analysis.method; default: image, else "
+                   "graph_junctions).")
 @click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
               help="Run directory (new or empty, or the run to resume).")
 @_jobs_options
@@ -746,13 +854,17 @@ def report(run, method, max_axial_strain, components, no_stats):
 def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, engine, ranks,
             start_from, max_steps, resume, images, method, out, jobs, dask_address, progress):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report."""
+    from .config import read_analysis
     from .pipeline import run_study
 
     _under_mpi(ranks, engine, out, resume)
     config = _dem_config(resume, preset_name, config_file, particles, seed, max_axial_strain,
                          sets, start_from)
-    res = run_study(config, out, resume=resume, images=images, method=method,
-                    progress=progress, engine=engine, jobs=jobs, dask=dask_address,
+    # judged before the simulation starts: a bad value costs no run
+    analysis = _analysis(read_analysis(out) if resume else None, config_file, sets,
+                         **{"--images": ("images", images), "--method": ("method", method)})
+    res = run_study(config, out, resume=resume, analysis=analysis, progress=progress,
+                    engine=engine, jobs=jobs, dask=dask_address,
                     start_from=start_from, max_steps=max_steps, echo=click.echo)
     sim = res.simulation
     if sim.status == "interrupted":

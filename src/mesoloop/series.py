@@ -26,6 +26,7 @@ import pandas as pd
 from . import _io, rundir
 from ._io import write_csv
 from ._progress import progress_bar
+from .config import analysis_with
 from .errors import InputError
 
 __all__ = ["analyse_series", "read_macro_table"]
@@ -82,6 +83,39 @@ def _snapshot_arrays(net, macro_row):
     return arrays
 
 
+def _macro_by_step(macro, frames):
+    """The user's macro table by step, every frame's step in it once."""
+    table = read_macro_table(macro)
+    steps = [f.step for f in frames]
+    dup = sorted({s for s in steps if steps.count(s) > 1})
+    if dup:
+        raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
+                         "inputs, so the macro table cannot be joined by step", macro)
+    missing = [s for s in steps if s not in table]
+    if missing:
+        more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
+        raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    return table
+
+
+def _write_snapshots(out, nets, table, resumed=False):
+    """The frames as a run's snapshots (``OUT/snapshots/``, with their index.csv); resumed,
+    a snapshot that holds the same arrays is kept (and its file time, so its analysis)."""
+    index_rows = []
+    for k, net in enumerate(nets):
+        row = table[net.meta["step"]] if table is not None else {}
+        path = rundir.snapshot_path(out, k)
+        arrays = _snapshot_arrays(net, row)
+        if not (resumed and _same_snapshot(path, arrays)):
+            rundir.write_snapshot(path, arrays)
+        index_rows.append({"file": path.name, "step": net.meta["step"],
+                           "time": np.nan if net.meta.get("time") is None
+                           else net.meta["time"],
+                           **{c: row.get(c, np.nan) for c in _MACRO}})
+    write_csv(out / rundir.SNAPSHOT_INDEX,
+              pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+
+
 def _resumes(out, request):
     """Whether ``out`` holds an interrupted ``analyse --format`` of the same request (then
     it carries on); a folder of another request is refused."""
@@ -115,8 +149,9 @@ def _same_snapshot(path, arrays):
         and np.array_equal(np.asarray(arrays[k]), saved[k]) for k in arrays)
 
 
-def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=True,
-                   progress=False, *, px_per_diameter=20.0, line_width=2.0, **options):
+def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=None,
+                   progress=False, *, analysis=None, px_per_diameter=None, line_width=None,
+                   **options):
     """Loops and indexes of every frame of a time series; writes ``OUT/indexes.csv``.
 
     Parameters
@@ -134,12 +169,17 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
         Processes on this machine (default: all cores this process may use).
     dask : str or distributed.Client, optional
         Send the frames to this ``dask.distributed`` scheduler instead.
-    images : bool
-        Also render each frame and recognise its loops from the image.
+    images : bool, optional
+        Replaces ``analysis.images``: also render each frame and recognise its loops from
+        the image.
     progress : bool
         Progress bars on stderr.
-    px_per_diameter, line_width : float
-        Rendering scale and line width of the images.
+    analysis : mesoloop.config.AnalysisConfig, optional
+        The parameters of the analysis (default: the defaults); recorded in
+        ``OUT/config.toml``.
+    px_per_diameter, line_width : float, optional
+        Replace ``analysis.px_per_diameter`` and ``analysis.line_width``: rendering scale
+        (pixels per mean diameter) and line width (pixels) of the images.
     **options
         The format's reader options (e.g. ``layout=`` for LIGGGHTS).
 
@@ -162,23 +202,16 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
     from .network.formats import iter_frames, list_frames
 
     out = Path(out)
+    # judged before anything is read or written
+    analysis = analysis_with(analysis, images=images, px_per_diameter=px_per_diameter,
+                             line_width=line_width)
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "jobs")
     frames = list_frames(fmt, inputs, **options)
     if not frames:
         raise InputError("hold no frame", " ".join(map(str, inputs)))
-    table = read_macro_table(macro) if macro is not None else None
-    if table is not None:
-        steps = [f.step for f in frames]
-        dup = sorted({s for s in steps if steps.count(s) > 1})
-        if dup:
-            raise InputError(f"step {dup[0]} is on {steps.count(dup[0])} frames of the "
-                             "inputs, so the macro table cannot be joined by step", macro)
-        missing = [s for s in steps if s not in table]
-        if missing:
-            more = f" (and {len(missing) - 1} more steps)" if len(missing) > 1 else ""
-            raise InputError(f"has no row for step {missing[0]}{more} of the frames", macro)
+    table = _macro_by_step(macro, frames) if macro is not None else None
     # every frame is read before anything is written, so that bad input leaves no files
     nets = []
     bar = progress_bar(total=len(frames), desc="frames", unit="frame", enabled=progress)
@@ -202,24 +235,9 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=Tr
             _io.write_json(out / rundir.SERIES_META, {"request": request,
                                                       "scalars": ["step", "time"]})
         rundir.clean_parts(out)
-        paths, index_rows = [], []
-        for k, net in enumerate(nets):
-            row = table[net.meta["step"]] if table is not None else {}
-            path = rundir.snapshot_path(out, k)
-            arrays = _snapshot_arrays(net, row)
-            if not (resumed and _same_snapshot(path, arrays)):
-                # (a snapshot kept keeps its file time, so its analysis is kept too)
-                rundir.write_snapshot(path, arrays)
-            paths.append(path)
-            index_rows.append({"file": path.name, "step": net.meta["step"],
-                               "time": np.nan if net.meta.get("time") is None
-                               else net.meta["time"],
-                               **{c: row.get(c, np.nan) for c in _MACRO}})
-        write_csv(out / rundir.SNAPSHOT_INDEX,
-                  pd.DataFrame(index_rows, columns=list(rundir.SNAPSHOT_INDEX_COLUMNS)))
+        _write_snapshots(out, nets, table, resumed)
         # the frames are now a run's snapshots: the run's own analysis does the rest
-        return analyse_run(out, images=images, px_per_diameter=px_per_diameter,
-                           line_width=line_width, progress=progress, jobs=jobs, dask=dask,
+        return analyse_run(out, analysis=analysis, progress=progress, jobs=jobs, dask=dask,
                            scalars=("step", "time"), provenance_extra=dict(
                                format=str(fmt), inputs=[str(p) for p in inputs],
                                macro=None if macro is None else str(macro),
