@@ -346,18 +346,22 @@ def test_analyse_format_killed_then_run_again(tmp_path):
 # ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("option, value, words", [
-    ("--px-per-diameter", "-5", "must be in (0, 1000]"),
-    ("--px-per-diameter", "0", "must be in (0, 1000]"),
-    ("--px-per-diameter", "nan", "must be a finite number"),
-    ("--px-per-diameter", "inf", "must be a finite number"),
-    ("--line-width", "0", "must be positive"),
-    ("--line-width", "1000", "must be below half of --px-per-diameter"),
+    ("--px-per-diameter", "-5", "analysis.px_per_diameter (px) must be positive"),
+    ("--px-per-diameter", "0", "analysis.px_per_diameter (px) must be positive"),
+    ("--px-per-diameter", "nan", "analysis.px_per_diameter must be finite"),
+    ("--px-per-diameter", "inf", "analysis.px_per_diameter must be finite"),
+    ("--line-width", "0", "analysis.line_width (px) must be positive"),
+    ("--line-width", "1000", None),
 ])
 def test_analyse_options_checked_before_any_work(hand_run, tmp_path, option, value, words):
     run = _copy(hand_run, tmp_path / "run")
     before = _tree(run)
     res = _here("analyse", run, "--no-progress", "-j", "1", f"{option}={value}")
-    _one_line_error(res, f"{option}: {words}")
+    if words is None:  # judged against the scale
+        _one_line_error(res, "--line-width", "must be below half of the rendering scale "
+                        "(px_per_diameter 20 / 2 = 10 px), or lines close the smallest loops")
+    else:
+        _one_line_error(res, f"{option}: {words}")
     assert "snapshots failed" not in res.stderr and "the others" not in res.stderr
     assert _tree(run) == before and not (run / rundir.LOOPS_DIR).exists()
 
@@ -374,9 +378,11 @@ def test_other_commands_options_by_their_names(analysed_hand, tmp_path, monkeypa
              "--max-axial-strain: must be a finite number"),
             (["stats", table, "--components", "0", "-o", "x"], "--components: must be at least 1"),
             (["report", analysed_hand, "--max-axial-strain", "-1"],
-             "--max-axial-strain: must be positive"),
+             "--max-axial-strain: analysis.max_axial_strain must be positive"),
             (["render", "--example", "--line-width", "0", "-o", "x.png"],
-             "--line-width: must be in (0, 1000]"),
+             "--line-width: analysis.line_width (px) must be positive"),
+            (["stats", table, "--max-iter", "0", "-o", "x"],
+             "--max-iter: analysis.varimax_max_iter must be at least 1"),
             (["image", "x.png", "--probe", "0", "-o", "x"], "--probe: must be at least 1")):
         res = _here(*args)
         _one_line_error(res, words)
