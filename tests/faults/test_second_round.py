@@ -383,7 +383,8 @@ def test_other_commands_options_by_their_names(analysed_hand, tmp_path, monkeypa
              "--line-width: analysis.line_width (px) must be positive"),
             (["stats", table, "--max-iter", "0", "-o", "x"],
              "--max-iter: analysis.varimax_max_iter must be at least 1"),
-            (["image", "x.png", "--probe", "0", "-o", "x"], "--probe: must be at least 1")):
+            (["image", "x.png", "--probe", "0", "-o", "x"],
+             "--probe: analysis.probe (px) must be at least 1")):
         res = _here(*args)
         _one_line_error(res, words)
     assert not (tmp_path / "x").exists() and not (tmp_path / "x.png").exists()
