@@ -226,11 +226,11 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     friction : float, optional
         Coulomb coefficient mu of the contacts, for the sliding test from the forces.
     sliding : array_like of bool, shape (M,), optional
-        Which contacts slide, given outright (it overrides ``friction``). Default: the
-        network's own flags where its reader gave them (``network.meta['sliding']``,
-        e.g. RigidLibrary's simulation files), else from the forces: a contact slides when
-        ``|shear_force| >= friction * normal_force * (1 - sliding_tolerance)``; with no
-        ``friction`` or no forces no contact slides.
+        Which contacts slide, given outright (it overrides ``friction``). Default: with
+        ``friction``, from the forces: a contact slides when
+        ``|shear_force| >= friction * normal_force * (1 - sliding_tolerance)``; without it,
+        the network's own flags where its reader gave them (``network.meta['sliding']``,
+        e.g. RigidLibrary's simulation files), else no contact slides.
     sliding_tolerance : float
         Relative tolerance of the sliding test (default 1e-6), so that a force written at
         the Coulomb limit and rounded counts as sliding.
@@ -267,8 +267,6 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
     ``min_particles`` particles whose contacts leave it no internal floppy mode; each
     contact between two of its particles belongs to it.
     """
-    from . import _rigidity_kernels as K
-
     n, m = network.n_particles, network.n_contacts
     src = network.source
     if rattlers not in ("keep", "remove"):
@@ -292,11 +290,10 @@ def rigid_clusters(network, *, frictional=True, friction=None, sliding=None,
         kept = network.backbone_contacts
     constraints = np.where(kept, np.where(slide, 1, 2) if frictional else 1, 0)
 
-    # edges of the game: one per constraint; the wall body (if any) is vertex n
+    # edges of the game: one per constraint; the walls' vertices (if any) come after n
     contact_of_edge = np.repeat(np.arange(m), constraints)
     eu = network.contacts[contact_of_edge, 0]
     ev = network.contacts[contact_of_edge, 1]
-    n_wall_edges = 0
     n_vertices = n
     constraint_edge = np.ones(len(eu), dtype=bool)  # edges that are constraints of the data
     if walls == "fixed":
@@ -442,7 +439,7 @@ def _sliding(network, frictional, friction, sliding, tol):
                              f"{s.shape}", network.source)
         return s.astype(bool), "given"
     flags = network.meta.get("sliding") if isinstance(network.meta, dict) else None
-    if flags is not None and np.shape(flags) == (m,):
+    if friction is None and flags is not None and np.shape(flags) == (m,):
         return np.asarray(flags, dtype=bool), "the data's own sliding flags"
     if friction is None or network.normal_force is None or network.shear_force is None:
         return np.zeros(m, dtype=bool), "none (no friction coefficient or no forces given)"

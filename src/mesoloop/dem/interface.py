@@ -31,7 +31,8 @@ from ..config import SECTIONS, check_value
 from ..errors import BlowUpError, InputError
 from ..network.core import rattler_mask
 
-__all__ = ["Engine", "EngineParameters", "Measurement", "BlowUpError", "WALL_NAMES"]
+__all__ = ["Engine", "EngineParameters", "Measurement", "BlowUpError", "WALL_NAMES",
+           "wall_settings"]
 
 WALL_NAMES = ("left", "right", "bottom", "top")
 
@@ -277,6 +278,15 @@ wall_shear_force, wall_force
 def wall_settings(modes, targets, integral_steps=None):
     """The arguments of :meth:`Engine.set_walls` as arrays, or one InputError.
 
+    Parameters
+    ----------
+    modes : sequence of 4 str
+        ``"velocity"`` or ``"servo"``, walls left, right, bottom, top.
+    targets : sequence of 4 float
+        m/s along the coordinate (velocity) or Pa (servo).
+    integral_steps : sequence of 4 float, optional
+        Integral time of each servo wall's PI law, in steps, not negative (default 0).
+
     Returns
     -------
     mode : (4,) int64
@@ -328,6 +338,16 @@ class Engine(abc.ABC):
     def writes_files(cls):
         """Whether this process writes the run's files (False on all MPI ranks but 0)."""
         return True
+
+    def _init_walls(self):
+        """The walls' state an engine starts with: fixed (velocity 0), no servo, no force."""
+        self.wall_mode = np.zeros(4, np.int64)
+        self.wall_target = np.zeros(4)
+        self.wall_integral_steps = np.zeros(4)
+        self.wall_integral_velocity = np.zeros(4)
+        self.wall_velocity = np.zeros(4)
+        self.wall_force = np.zeros(4)
+        self.wall_stiffness = np.zeros(4)
 
     @property
     def time(self):
