@@ -51,14 +51,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import AnalysisConfig
 from .errors import InputError
+from .rundir import CHAIN_COLUMNS
 
 __all__ = ["ForceChains", "force_chains", "particle_stress", "principal_stresses",
            "draw_chains", "CHAIN_COLUMNS"]
 
-#: Columns of ``indexes.csv`` that :meth:`ForceChains.summary` gives (see its docstring).
-CHAIN_COLUMNS = ("n_chains", "chain_particle_fraction", "chain_mean_particles",
-                 "chain_mean_length", "chain_stress_ratio", "chain_angle_to_axis")
 
 
 def _wall_arrays(network):
@@ -259,12 +258,22 @@ class ForceChains:
         axis : float
             The axis' direction in degrees from x (90: y, the loading axis of the biaxial
             test, whose top wall moves).
+
+        Returns
+        -------
+        (n_chains,) float64 ndarray
+            Degrees in [0, 90].
         """
         d = np.abs(np.mod(self.orientation - float(axis), 180.0))
         return np.minimum(d, 180.0 - d)
 
     def summary(self, axis=90.0):
         """The chain columns of ``indexes.csv`` (:data:`CHAIN_COLUMNS`).
+
+        Parameters
+        ----------
+        axis : float
+            The axis of ``chain_angle_to_axis``, degrees from x (90: the loading axis).
 
         Returns
         -------
@@ -293,7 +302,13 @@ class ForceChains:
     def columns(self):
         """The chain table (one row a chain) as ``(name, values)`` pairs: ``chain_id,
         n_particles, path_length, mean_stress, orientation, closed, particles`` (the ids
-        along the path), for :func:`mesoloop._csv.write_columns`."""
+        along the path), for :func:`mesoloop._csv.write_columns`.
+
+        Returns
+        -------
+        list of (str, ndarray)
+            One value per chain in each column; ``particles`` an id list per chain.
+        """
         from ._csv import IdLists
 
         return [
@@ -443,8 +458,9 @@ def _trace(network, links, min_particles):
             np.asarray(angles, dtype=np.float64) % 180.0)
 
 
-def draw_chains(network, chains, *, rendering=None, px_per_diameter=20.0, line_width=2.0,
-                chain_width=None, colour=(214, 39, 40)):
+def draw_chains(network, chains, *, rendering=None,
+                px_per_diameter=AnalysisConfig.px_per_diameter,
+                line_width=AnalysisConfig.line_width, chain_width=None, colour=(214, 39, 40)):
     """The contact-network image with the force chains drawn over it.
 
     Parameters

@@ -16,6 +16,7 @@ its one reader (:func:`read_snapshot_arrays`). Nothing here imports a stage::
       loops/NNNNN_graph.csv, loops/NNNNN_image.csv   loop tables per snapshot and source
       indexes.csv           INDEXES           one row per snapshot and METHODS entry
       indexes.json          INDEXES_META      provenance of indexes.csv
+      transitions.csv       TRANSITIONS_FILE  loop transitions between consecutive snapshots
       stats/                STATS_DIR         pca.json, regression.json, tables as CSV
       report.html, figures/ REPORT, FIGURES_DIR
 
@@ -40,7 +41,10 @@ __all__ = [
     "REPORT", "FIGURES_DIR", "LOCK", "LOCK_OWNER", "DEM_PHASES",
     "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
-    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS", "default_method",
+    "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS", "LOOPS", "RIGIDITY", "CHAINS",
+    "TRANSITIONS", "MEASURES", "DEFAULT_MEASURES", "RIGID_LOOP_COLUMNS", "RIGIDITY_COLUMNS",
+    "CHAIN_COLUMNS", "TRANSITION_COLUMNS", "MEASURE_COLUMNS", "TRANSITIONS_FILE",
+    "TRANSITION_MATRIX_COLUMNS", "TRANSITIONS_FILE_COLUMNS", "default_method",
     "SnapshotField", "SNAPSHOT_FIELDS", "snapshot_name", "snapshot_path", "image_path",
     "loops_path", "rows_path", "write_snapshot", "read_snapshot_arrays", "read_snapshot_index",
     "list_snapshots", "RunLock", "clean_parts", "check_new_run", "OWNED", "OutputFolder",
@@ -133,6 +137,43 @@ METHOD_DEFINITIONS = {
 }
 METHODS = tuple(METHOD_DEFINITIONS)
 
+#: The measures of a snapshot (``analyse --measures``): the loop indexes (always), the
+#: rigid clusters, the force chains and the loop transitions from the snapshot before.
+LOOPS, RIGIDITY, CHAINS, TRANSITIONS = "loops", "rigidity", "chains", "transitions"
+MEASURES = (LOOPS, RIGIDITY, CHAINS, TRANSITIONS)
+#: What ``analyse`` and ``run`` compute unless told otherwise: all but the rigidity, which
+#: costs about a third of the loops' own time again (the demo run, benchmarks/
+#: bench_measures.py), where the chains and transitions together cost under a fifth.
+DEFAULT_MEASURES = (LOOPS, CHAINS, TRANSITIONS)
+#: The rigid skeleton's loop types as number fractions (its L3 .. L6+).
+RIGID_LOOP_COLUMNS = tuple(f"rigid_{c}" for c in NUMBER_COLUMNS)
+#: Columns of the ``rigidity`` measure (:mod:`mesoloop.rigidity`): clusters, the fractions
+#: of the counted contacts and particles in rigid clusters, the largest cluster's fraction
+#: of the particles, floppy modes per particle, the rigid skeleton's loop types.
+RIGIDITY_COLUMNS = ("rigid_clusters", "rigid_contact_fraction", "rigid_particle_fraction",
+                    "rigid_largest_fraction", "floppy_modes_per_particle") + RIGID_LOOP_COLUMNS
+#: Columns of the ``chains`` measure (:meth:`mesoloop.chains.ForceChains.summary`).
+CHAIN_COLUMNS = ("n_chains", "chain_particle_fraction", "chain_mean_particles",
+                 "chain_mean_length", "chain_stress_ratio", "chain_angle_to_axis")
+#: Columns of the ``transitions`` measure, on the row of the later snapshot of each pair
+#: (:meth:`mesoloop.transitions.LoopTransitions.summary`; NaN on the first snapshot).
+TRANSITION_COLUMNS = ("tr_kept", "tr_merged", "tr_split", "tr_rearranged", "tr_born",
+                      "tr_gone", "tr_kept_fraction", "tr_merge_rate", "tr_split_rate",
+                      "tr_rearrange_rate", "tr_birth_rate", "tr_death_rate",
+                      "tr_balance_holds")
+#: ``RUN/transitions.csv``: one row a pair of consecutive snapshots (``snapshot`` the later,
+#: its ``axial_strain`` and the ``strain_step`` from the one before), the transition matrix
+#: as ``L3>L4``-style counts (before > after) and the loops ``born_L3`` .. and ``gone_L3`` ..
+TRANSITIONS_FILE = "transitions.csv"
+TRANSITION_MATRIX_COLUMNS = tuple(f"{a}>{b}" for a in LOOP_TYPES for b in LOOP_TYPES)
+TRANSITIONS_FILE_COLUMNS = (("snapshot", "axial_strain", "strain_step")
+                            + TRANSITION_MATRIX_COLUMNS
+                            + tuple(f"born_{t}" for t in LOOP_TYPES)
+                            + tuple(f"gone_{t}" for t in LOOP_TYPES))
+#: The columns of each measure beside the loops.
+MEASURE_COLUMNS = {RIGIDITY: RIGIDITY_COLUMNS, CHAINS: CHAIN_COLUMNS,
+                   TRANSITIONS: TRANSITION_COLUMNS}
+
 
 def default_method(methods):
     """The loop method that the statistics and the report use when none is named.
@@ -212,29 +253,90 @@ _FIELDS = {f.name: f for f in SNAPSHOT_FIELDS}
 
 
 def snapshot_name(index):
-    """File name of snapshot number ``index``: ``NNNNN.npz``."""
+    """File name of snapshot number ``index``: ``NNNNN.npz``.
+
+    Parameters
+    ----------
+    index : int
+        The snapshot's number (0 for the first), at least 0.
+
+    Returns
+    -------
+    str
+        Five digits, zero-padded, and ``.npz`` (``"00012.npz"``).
+    """
     return f"{int(index):05d}.npz"
 
 
 def snapshot_path(run_dir, index):
-    """``RUN/snapshots/NNNNN.npz``."""
+    """``RUN/snapshots/NNNNN.npz``.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    index : int
+        The snapshot's number (:func:`snapshot_name`).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return Path(run_dir) / SNAPSHOTS_DIR / snapshot_name(index)
 
 
 def image_path(run_dir, stem):
-    """``RUN/images/<stem>.png``: the rendered image of the snapshot ``<stem>.npz``."""
+    """``RUN/images/<stem>.png``: the rendered image of the snapshot ``<stem>.npz``.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    stem : str
+        The snapshot's file name without ``.npz`` (``"00012"``).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return Path(run_dir) / IMAGES_DIR / f"{stem}.png"
 
 
 def loops_path(run_dir, stem, source):
-    """``RUN/loops/<stem>_<source>.csv``: source ``GRAPH`` (exact loops) or ``IMAGE``."""
+    """``RUN/loops/<stem>_<source>.csv``: source ``GRAPH`` (exact loops) or ``IMAGE``.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    stem : str
+        The snapshot's file name without ``.npz``.
+    source : {"graph", "image"}
+        Where the loops come from (:data:`GRAPH`, :data:`IMAGE`).
+
+    Returns
+    -------
+    pathlib.Path
+    """
     if source not in (GRAPH, IMAGE):
         raise ValueError(f"loop table source must be {GRAPH!r} or {IMAGE!r}, got {source!r}")
     return Path(run_dir) / LOOPS_DIR / f"{stem}_{source}.csv"
 
 
 def rows_path(run_dir, stem):
-    """``RUN/loops/<stem>_rows.json``: a snapshot's rows of ``indexes.csv``, written last."""
+    """``RUN/loops/<stem>_rows.json``: a snapshot's rows of ``indexes.csv``, written last.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+    stem : str
+        The snapshot's file name without ``.npz``.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return Path(run_dir) / LOOPS_DIR / f"{stem}_rows.json"
 
 
@@ -733,6 +835,11 @@ def clean_parts(run_dir):
 
     Call it holding the :class:`RunLock`: then no other process is writing them.
 
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory; nothing happens when it does not exist.
+
     Returns
     -------
     int
@@ -753,6 +860,17 @@ def check_new_run(run_dir):
     """Refuse to start a run in a folder that holds a run or anybody's files.
 
     A new run needs a folder that does not exist or is empty (but for the lock file).
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The folder the run is to be written in.
+
+    Raises
+    ------
+    InputError
+        The path is a file, the folder holds a run (``config.toml`` or ``checkpoint/``),
+        or it holds other files (the first three named).
     """
     run = Path(run_dir)
     if not run.exists():

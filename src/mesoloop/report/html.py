@@ -714,7 +714,10 @@ def write_report(run_dir, *, method=None, partial=False):
     macro = history if history is not None else sel
     _macro_section(page, run, history, macro, sel, method)
     if sel is not None and len(sel):
+        from .measures import beside_the_loops
+
         _indexes_section(page, sel, macro, indexes, method)
+        beside_the_loops(page, run, sel, history, page.table)
     _statistics_sections(page, pca, reg)
     page_html = _page_html(page, run)
     write_bytes(run / rundir.REPORT, page_html.encode())
