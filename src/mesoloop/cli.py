@@ -2,7 +2,9 @@
 
 Thin by design: each command parses its options, calls the public API (the same functions
 a Python user calls) and prints. Exit codes: 0 done; 2 a user mistake (an
-:class:`mesoloop.InputError`, printed as one line on stderr); 3 a simulation that blew up
+:class:`mesoloop.InputError`, printed as one line on stderr) or a file that could not be
+written (:class:`mesoloop.WriteError`: a full disk, a file size limit; the file and the
+reason named, nothing half-written left, so that a rerun or ``--resume`` carries on); 3 a simulation that blew up
 (:class:`mesoloop.dem.BlowUpError`, its step and disk named); 130 after SIGINT (Ctrl-C) and
 143 after SIGTERM, whatever the command was doing (long commands first save what they
 can: a checkpoint, the table of the images done). Anything else escaping is a bug in
@@ -10,6 +12,8 @@ mesoloop and keeps its traceback.
 """
 
 import contextlib
+import math
+import os
 import re
 import signal
 import sys
@@ -17,7 +21,7 @@ import sys
 import click
 
 from .config import AnalysisConfig
-from .errors import BlowUpError, InputError
+from .errors import BlowUpError, InputError, WriteError
 
 __all__ = ["main"]
 
@@ -37,8 +41,17 @@ class _Group(click.Group):
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             return super().invoke(ctx)
-        except InputError as exc:
+        except (InputError, WriteError) as exc:
             click.echo(f"mesoloop: error: {exc}", err=True)
+            sys.exit(2)
+        except OSError as exc:
+            from ._io import write_error
+
+            # a write outside mesoloop's own writer (a library's): still one line
+            err = write_error(exc.filename or "a file", exc)
+            if err is None:
+                raise
+            click.echo(f"mesoloop: error: {err}", err=True)
             sys.exit(2)
         except BlowUpError as exc:
             click.echo(f"mesoloop: error: {exc}", err=True)
@@ -82,6 +95,52 @@ def _default_jobs():
     return default_jobs()
 
 
+def _checked(gt=None, ge=None, le=None, lt=None, spec=None):
+    """A click callback that refuses a value outside its bounds before any work, naming
+    the option: finite numbers only, within ``gt``/``ge``/``le``/``lt``, or within the
+    spec of the configuration's parameter ``spec`` (``"section.key"``), the one rule."""
+
+    def check(ctx, param, value):
+        if value is None:
+            return value
+        name = max(param.opts, key=len)
+        if spec is not None:
+            from .config import check_value
+
+            return check_value(spec, value, source=name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise InputError(f"must be a finite number, got {value}", name)
+        if not ((gt is None or value > gt) and (ge is None or value >= ge)
+                and (le is None or value <= le) and (lt is None or value < lt)):
+            from .config import Spec
+
+            raise InputError(f"must be {Spec('', ge=ge, gt=gt, le=le, lt=lt).bounds_text()}, "
+                             f"got {value:g}", name)
+        return value
+
+    return check
+
+
+def _jobs(ctx, param, value):
+    """``--jobs``: at least 1; more processes than cores are capped, with a warning (6
+    processes on 2 cores ran 6 times slower than one)."""
+    if value is None:
+        return value
+    if value < 1:
+        raise InputError(f"must be at least 1, got {value}", "--jobs")
+    cores = _default_jobs()
+    if value > cores:
+        click.echo(f"mesoloop: warning: --jobs {value} is more than the {cores} cores this "
+                   f"process may use; using {cores}", err=True)
+        return cores
+    return value
+
+
+def _pct(value):
+    """A fraction as a percentage for the console: ``n/a`` where it is undefined."""
+    return f"{100 * value:.1f}%" if math.isfinite(value) else "n/a"
+
+
 def _progress_option(func):
     """``--progress/--no-progress``, the same on every long command."""
     return click.option("--progress/--no-progress", default=True, show_default=True,
@@ -113,8 +172,9 @@ def _jobs_options(func):
                         help="Send the work to this dask.distributed scheduler "
                              "(mesoloop[dask]); the folder must be shared with the "
                              "workers.")(func)
-    return click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
-                        help="Processes on this machine (default: all cores).")(func)
+    return click.option("--jobs", "-j", type=int, default=None, callback=_jobs,
+                        help="Processes on this machine (default: all cores; more than "
+                             "the cores are capped).")(func)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -227,26 +287,32 @@ def network(out, allow_crossings, measures, **inputs):
     from ._measures import network_measures, parse_measures
     from .network import find_loops
     from .network.summary import write_network_results
+    from .rundir import CHAINS, RIGIDITY, OutputFolder
 
     names = parse_measures(measures)
     if measures.strip() == "all":  # one frame: every measure that one frame has
         names = tuple(m for m in names if m != "transitions")
-    net = _load_network(**inputs)
-    loops = find_loops(net, allow_crossings=allow_crossings)
-    # every measure is computed before anything is written
-    summary_extra, write_extra = network_measures(net, names)
-    s = write_network_results(out, net, loops, measures=summary_extra,
-                              allow_crossings=allow_crossings,
-                              **{k: (list(v) if isinstance(v, tuple) else v)
-                                 for k, v in inputs.items() if v not in (None, False, ())})
-    for line in write_extra(out):
-        click.echo(line)
+    files = ["loops.csv", "summary.json"] + (["chains.csv"] if CHAINS in names else []) \
+        + (["rigidity.json"] if RIGIDITY in names else [])
+    with OutputFolder(out, "network") as folder:
+        folder.check(files)
+        net = _load_network(**inputs)
+        loops = find_loops(net, allow_crossings=allow_crossings)
+        # every measure is computed before anything is written
+        summary_extra, write_extra = network_measures(net, names)
+        folder.claim(files)
+        s = write_network_results(out, net, loops, measures=summary_extra,
+                                  allow_crossings=allow_crossings,
+                                  **{k: (list(v) if isinstance(v, tuple) else v)
+                                     for k, v in inputs.items() if v not in (None, False, ())})
+        for line in write_extra(out):
+            click.echo(line)
     eu = s["euler"]
     nf = s["number_fraction"]
     click.echo(f"{s['n_particles']} particles, {s['n_contacts']} contacts, "
                f"{s['n_rattlers']} rattlers; Z = {s['coordination_number']:.3f} "
                f"(mechanical {s['mechanical_coordination_number']:.3f})")
-    click.echo(f"{s['n_loops']} loops: " + ", ".join(f"{k} {100 * v:.1f}%"
+    click.echo(f"{s['n_loops']} loops: " + ", ".join(f"{k} {_pct(v)}"
                                                       for k, v in nf.items()))
     click.echo(f"Euler {eu['formula']}: expected {eu['expected']}, "
                f"{'holds' if eu['holds'] else 'DOES NOT HOLD'}")
@@ -261,25 +327,34 @@ def network(out, allow_crossings, measures, **inputs):
 @_network_inputs
 @click.option("-o", "--out", required=True, type=click.Path(dir_okay=False),
               help="Image file (.png, .tif, .tiff).")
-@click.option("--px-per-m", type=float, default=None, help="Scale in pixels per metre.")
+@click.option("--px-per-m", type=float, default=None, callback=_checked(gt=0),
+              help="Scale in pixels per metre.")
 @click.option("--px-per-diameter", type=float, default=None,
+              callback=_checked(spec="analysis.px_per_diameter"),
               help="Scale in pixels per mean particle diameter (default "
                    f"{AnalysisConfig.px_per_diameter:g}).")
 @click.option("--line-width", type=float, default=AnalysisConfig.line_width, show_default=True,
+              callback=_checked(spec="analysis.line_width"),
               help="Line width in pixels (of the mean force with --width-by-force).")
 @click.option("--width-by-force", is_flag=True, help="Line width proportional to normal force.")
 @click.option("--antialias/--no-antialias", default=True, show_default=True)
-@click.option("--margin", type=int, default=10, show_default=True, help="Border in pixels.")
+@click.option("--margin", type=int, default=10, show_default=True, callback=_checked(ge=0),
+              help="Border in pixels.")
 def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias, margin,
            **inputs):
     """Draw a contact-network image (lines between the centres of touching particles)."""
     from .network import render_network
+    from .rundir import OutputFolder
 
-    net = _load_network(**inputs)
-    img = render_network(net, px_per_m=px_per_m, px_per_diameter=px_per_diameter,
-                         line_width=line_width, width_by_force=width_by_force,
-                         antialias=antialias, margin_px=margin)
-    img.save(out)
+    target = os.path.abspath(out)
+    with OutputFolder(os.path.dirname(out) or ".", "render") as folder:
+        folder.check([target])
+        net = _load_network(**inputs)
+        img = render_network(net, px_per_m=px_per_m, px_per_diameter=px_per_diameter,
+                             line_width=line_width, width_by_force=width_by_force,
+                             antialias=antialias, margin_px=margin)
+        folder.claim([target])
+        img.save(out)
     h, w = img.image.shape
     click.echo(f"wrote {out} ({w} x {h} px, {img.px_per_m:.6g} px per unit length)")
 
@@ -294,21 +369,23 @@ def render(out, px_per_m, px_per_diameter, line_width, width_by_force, antialias
               help="Output folder for pca.json, regression.json and the tables as CSV.")
 @click.option("--method", default=None,
               help="Use only rows whose 'method' column is this (e.g. graph or image).")
-@click.option("--min-axial-strain", type=float, default=None,
+@click.option("--min-axial-strain", type=float, default=None, callback=_checked(),
               help="Keep rows with axial strain >= this (in the table's unit).")
-@click.option("--max-axial-strain", type=float, default=None,
+@click.option("--max-axial-strain", type=float, default=None, callback=_checked(),
               help="Keep rows with axial strain <= this (the paper: 0.02, its hardening stage).")
-@click.option("--components", type=int, default=None,
+@click.option("--components", type=int, default=None, callback=_checked(ge=1),
               help="Number of principal components to keep (the paper keeps 3).")
-@click.option("--min-eigenvalue", type=float, default=None,
+@click.option("--min-eigenvalue", type=float, default=None, callback=_checked(ge=0),
               help="Keep components with eigenvalue above this (the default rule, with 1).")
-@click.option("--cumulative-pct", type=float, default=None,
+@click.option("--cumulative-pct", type=float, default=None, callback=_checked(gt=0, le=100),
               help="Keep the fewest components whose cumulative variance reaches this percent.")
 @click.option("--strain-percent", is_flag=True,
               help="Regress strains in percent (x100), as the paper's eqs. 13-14 do.")
 @click.option("--max-iter", type=int, default=AnalysisConfig.varimax_max_iter,
-              show_default=True, help="Most varimax sweeps (SPSS's default is 25).")
+              show_default=True, callback=_checked(spec="analysis.varimax_max_iter"),
+              help="Most varimax sweeps (SPSS's default is 25).")
 @click.option("--tol", type=float, default=AnalysisConfig.varimax_tol, show_default=True,
+              callback=_checked(spec="analysis.varimax_tol"),
               help="Varimax convergence tolerance on the criterion (SPSS's 1e-5).")
 @click.option("--columns", default=None, metavar="LIST",
               help="Variables of the Pearson matrix, PCA and regression, comma separated "
@@ -323,21 +400,23 @@ def stats_cmd(table, out, method, min_axial_strain, max_axial_strain, components
     volumetric_strain, q; other columns are ignored. Nothing is written unless the whole
     analysis succeeds.
     """
+    from .rundir import OutputFolder
     from .stats import analyse_table, read_index_table, select_rows, write_analysis
 
-    data = read_index_table(table, method=method, columns=columns)
-    data = select_rows(data, min_axial_strain=min_axial_strain,
-                       max_axial_strain=max_axial_strain)
-    result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
-                           cumulative_pct=cumulative_pct,
-                           strain_scale=100.0 if strain_percent else 1.0,
-                           max_iter=max_iter, tol=tol)
-    write_analysis(result, out, table=str(table), method=method,
-                   min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
-                   components=components, min_eigenvalue=min_eigenvalue,
-                   cumulative_pct=cumulative_pct, strain_percent=strain_percent,
-                   max_iter=max_iter, tol=tol,
-                   **({"columns": list(data.indexes.columns)} if columns else {}))
+    with OutputFolder(out, "stats") as folder:
+        data = read_index_table(table, method=method, columns=columns)
+        data = select_rows(data, min_axial_strain=min_axial_strain,
+                           max_axial_strain=max_axial_strain)
+        result = analyse_table(data, n_components=components, min_eigenvalue=min_eigenvalue,
+                               cumulative_pct=cumulative_pct,
+                               strain_scale=100.0 if strain_percent else 1.0,
+                               max_iter=max_iter, tol=tol)
+        write_analysis(result, out, owner=folder, table=str(table), method=method,
+                       min_axial_strain=min_axial_strain, max_axial_strain=max_axial_strain,
+                       components=components, min_eigenvalue=min_eigenvalue,
+                       cumulative_pct=cumulative_pct, strain_percent=strain_percent,
+                       max_iter=max_iter, tol=tol,
+                       **({"columns": list(data.indexes.columns)} if columns else {}))
     p = result.pca
     click.echo(f"{data.n_rows} rows; {p.n_components} components ({p.rule}), "
                f"{p.cumulative_pct[p.n_components - 1]:.3f} % of the variance")
@@ -382,7 +461,7 @@ def _image_summary_line(row, invert):
 @click.option("--invert/--no-invert", default=None,
               help="Lines are light on dark (--invert) or dark on light (--no-invert); "
                    "detected by default.")
-@click.option("--px-per-m", type=float, default=None,
+@click.option("--px-per-m", type=float, default=None, callback=_checked(gt=0),
               help="Image scale, for areas in m^2 (default: the scale stored in images that "
                    "mesoloop rendered).")
 @click.option("--bends", is_flag=True,
@@ -394,10 +473,12 @@ def _image_summary_line(row, invert):
 @click.option("--include-border", is_flag=True,
               help="Count loops cut by the image border in the statistics.")
 @click.option("--min-area", type=int, default=AnalysisConfig.min_area, show_default=True,
+              callback=_checked(spec="analysis.min_area"),
               help="Loop interiors under this many pixels are noise specks.")
 @click.option("--probe", type=int, default=AnalysisConfig.probe, show_default=True,
+              callback=_checked(spec="analysis.probe"),
               help="Q-Y probe distance d in pixels.")
-@click.option("--flatten", type=int, default=None, metavar="PX",
+@click.option("--flatten", type=int, default=None, metavar="PX", callback=_checked(ge=1),
               help="Even out uneven illumination first (background window in pixels, "
                    "more than twice the line width).")
 @click.option("--lines", "line_colour", default=None, metavar="COLOUR",
@@ -421,14 +502,16 @@ def _image_summary_line(row, invert):
               help="Format of --truth (any of 'mesoloop formats', e.g. pegs): loop counts "
                    "are compared, and per loop through a similarity transform fitted "
                    "from the particle centres at the image's junctions.")
-@click.option("--truth-px-per-m", type=float, default=None,
+@click.option("--truth-px-per-m", type=float, default=None, callback=_checked(gt=0),
               help="Scale the image was rendered at (as for 'mesoloop render'); not needed "
                    "for images that mesoloop wrote, which hold their pixel mapping.")
 @click.option("--truth-px-per-diameter", type=float, default=None,
+              callback=_checked(spec="analysis.px_per_diameter"),
               help="Scale in px per mean diameter the image was rendered at (default "
                    f"{AnalysisConfig.px_per_diameter:g}; not needed for images that "
                    "mesoloop wrote).")
 @click.option("--truth-margin", type=int, default=10, show_default=True,
+              callback=_checked(ge=0),
               help="Margin in pixels the image was rendered with.")
 @_progress_option
 @_jobs_options
@@ -493,13 +576,16 @@ def image_cmd(images, out, invert, px_per_m, bends, steps, compare, include_bord
         raise InputError("--truth-format names the format of --truth, which is not given",
                          "--truth-format")
 
+    from .rundir import OutputFolder
+
     lines = "auto" if invert is None else ("light" if invert else "dark")
-    rows, failures = process_images(
-        images, out, truth=truth_fn, steps=steps, compare=compare,
-        include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
-        dask=dask_address, as_frame=False, lines=lines,
-        min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten,
-        **colour_opts)
+    with OutputFolder(out, "image") as folder:
+        rows, failures = process_images(
+            images, out, truth=truth_fn, steps=steps, compare=compare,
+            include_border=include_border, progress=progress, jobs=jobs or _default_jobs(),
+            dask=dask_address, as_frame=False, lines=lines, claim=folder.claim,
+            min_area=min_area, probe=probe, bends=bends, px_per_m=px_per_m, flatten=flatten,
+            **colour_opts)
     for row in rows:
         click.echo(_image_summary_line(row, invert))
     if rows:
@@ -522,10 +608,13 @@ def _dem_options(func):
         click.option("--preset", "preset_name", type=click.Choice(["paper", "demo"]),
                      default=None,
                      help="Parameter set (default: paper, or the --config file's preset)."),
-        click.option("--particles", type=int, default=None, help="Number of disks."),
+        click.option("--particles", type=int, default=None,
+                     callback=_checked(spec="sample.n_particles"), help="Number of disks."),
         click.option("--max-axial-strain", type=float, default=None,
+                     callback=_checked(spec="protocol.max_axial_strain"),
                      help="Stop at this axial strain."),
-        click.option("--seed", type=int, default=None, help="Seed of the random sample."),
+        click.option("--seed", type=int, default=None, callback=_checked(spec="sample.seed"),
+                     help="Seed of the random sample."),
         click.option("--config", "config_file", type=click.Path(dir_okay=False),
                      default=None,
                      help="TOML parameter file (any subset of the sections of "
@@ -564,6 +653,8 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
             raise InputError("a resumed run keeps its RUN/config.toml; give only "
                              "--max-steps", "--resume")
         return None
+    if start_from is not None:
+        _start_from_count(start_from, particles, config_file, sets)
     overrides = {}
     if particles is not None:
         overrides.setdefault("sample", {})["n_particles"] = particles
@@ -572,6 +663,38 @@ def _dem_config(resume, preset_name, config_file, particles, seed, max_axial_str
     if max_axial_strain is not None:
         overrides.setdefault("protocol", {})["max_axial_strain"] = max_axial_strain
     return resolve_config(preset_name, config_file, overrides, sets)
+
+
+def _start_from_count(start_from, particles, config_file, sets):
+    """Refuse a number of disks given beside ``--start-from`` that its packing does not
+    have (the packing's count would silently win)."""
+    from .config import parse_set
+
+    given = []
+    if particles is not None:
+        given.append((particles, "--particles"))
+    n_set = parse_set(sets).get("sample", {}).get("n_particles")
+    if n_set is not None:
+        given.append((n_set, "--set sample.n_particles"))
+    if config_file is not None:
+        import tomllib
+
+        try:
+            text = open(config_file, "rb").read().decode("utf-8")
+            n_file = tomllib.loads(text).get("sample", {}).get("n_particles")
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+            n_file = None  # the configuration's reader names the problem
+        if n_file is not None:
+            given.append((n_file, f"{config_file} (sample.n_particles)"))
+    if not given:
+        return
+    from .rundir import read_snapshot_arrays
+
+    n = len(read_snapshot_arrays(start_from)["radius"])
+    for value, where in given:
+        if value != n:
+            raise InputError(f"holds {n} disks, but {where} asks for {value}; a run started "
+                             "from a packing has its disks: give one of them", start_from)
 
 
 def _dem_sets(sets):
@@ -603,6 +726,18 @@ def _analysis(base, config_file, sets, stage=None, **options):
 
     return resolve_analysis(base=base, config_file=config_file, options=options, sets=sets,
                             stage=stage)
+
+
+def _check_lines(analysis):
+    """Refuse a line width that closes the smallest loops of the images: a triangle of
+    touching disks has an inradius of 0.29 diameters, so lines half a diameter wide leave
+    no loop to recognise."""
+    half = analysis.px_per_diameter / 2
+    if analysis.images and analysis.line_width >= half:
+        raise InputError(f"must be below half of the rendering scale (px_per_diameter "
+                         f"{analysis.px_per_diameter:g} / 2 = {half:g} px), or lines close "
+                         f"the smallest loops, got {analysis.line_width:g}",
+                         "--line-width / analysis.line_width")
 
 
 def _under_mpi(ranks, engine, run_dir, resume):
@@ -685,18 +820,20 @@ def simulate(preset_name, particles, max_axial_strain, seed, config_file, sets, 
 def export_cmd(sources, out, fmt):
     """Write snapshots (RUN/snapshots/NNNNN.npz, or RUN itself) for OVITO or ParaView."""
     from .export import export_series, export_snapshot
+    from .rundir import OutputFolder
 
-    if out.lower().endswith(".pvd"):
-        if fmt not in (None, "vtp"):
-            raise InputError("a .pvd collection holds .vtp files", "--format")
-        source = sources[0] if len(sources) == 1 else list(sources)
-        path = export_series(source, out)
-    else:
-        if len(sources) != 1:
-            raise InputError("one snapshot per file; write several to a .pvd collection",
-                             "-o")
-        with _in_flags():
-            path = export_snapshot(sources[0], out, fmt)
+    with OutputFolder(os.path.dirname(out) or ".", "export") as folder:
+        if out.lower().endswith(".pvd"):
+            if fmt not in (None, "vtp"):
+                raise InputError("a .pvd collection holds .vtp files", "--format")
+            source = sources[0] if len(sources) == 1 else list(sources)
+            path = export_series(source, out, claim=folder.claim)
+        else:
+            if len(sources) != 1:
+                raise InputError("one snapshot per file; write several to a .pvd "
+                                 "collection", "-o")
+            with _in_flags():
+                path = export_snapshot(sources[0], out, fmt, claim=folder.claim)
     click.echo(f"wrote {path}")
 
 
@@ -751,6 +888,7 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
         if out is None:
             raise InputError("--format needs -o OUT, the folder to write", "-o")
         analysis = _analysis(None, config_file, sets, "analyse", **options)
+        _check_lines(analysis)
         with _in_flags():
             table = analyse_series(fmt, list(inputs), out, macro=macro, jobs=jobs,
                                    dask=dask_address, progress=progress, analysis=analysis,
@@ -766,6 +904,7 @@ def analyse(inputs, fmt, out, macro, format_options, images, px_per_diameter, li
 
     run = inputs[0]
     analysis = _analysis(read_analysis(run), config_file, sets, "analyse", **options)
+    _check_lines(analysis)
     table = analyse_run(run, analysis=analysis, progress=progress, jobs=jobs,
                         dask=dask_address)
     click.echo(f"{table['snapshot'].nunique()} snapshots, methods "
@@ -852,3 +991,73 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
     if sim.status == "max_steps" and sim.writes:
         click.echo(f"stopped at {sim.steps} steps (--max-steps); carry on with: "
                    f"mesoloop run --resume -o {out}")
+
+
+# ---------------------------------------------------------------------------------------
+# ensemble (many studies: seeds x sweeps)
+# ---------------------------------------------------------------------------------------
+
+@main.command("ensemble")
+@click.option("-o", "--out", type=click.Path(file_okay=False), required=True,
+              help="Ensemble folder (new or empty, or the ensemble to carry on).")
+@click.option("--preset", "preset_name", type=click.Choice(["paper", "demo"]), default=None,
+              help="Base parameter set (default: paper, or the --config file's preset).")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML parameter file for the base parameters.")
+@click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+              help="Set one base parameter (repeatable), as for run.")
+@click.option("--seeds", default=None, metavar="N|A-B",
+              help="Seeds of the members: N (0 to N-1) or A-B (default 1 seed, 0).")
+@click.option("--sweep", "sweeps", multiple=True, metavar="SECTION.KEY=V1,V2,...",
+              help="Sweep a parameter (repeatable): the members are the product of the "
+                   "seeds and every swept value.")
+@click.option("--images/--no-images", default=None,
+              help="Members also recognise their loops from rendered images "
+                   "(analysis.images; default: yes).")
+@click.option("--member-reports/--no-member-reports", default=True, show_default=True,
+              help="Each member writes its own report.html.")
+@click.option("--retry-failed", is_flag=True, help="Run the failed members again.")
+@click.option("--aggregate-only", is_flag=True,
+              help="Run no member: aggregate and report those finished so far.")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Members at a time, in processes, each on cores/N engine threads.")
+@click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
+              help="Send the members to this dask.distributed scheduler (mesoloop[dask]); "
+                   "the folder must be shared with the workers.")
+@_progress_option
+def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, member_reports,
+                 retry_failed, aggregate_only, jobs, dask_address, progress):
+    """Many studies: members = seeds x swept values, each a run directory
+    (OUT/members/NAME/), then their bands, statistics, claims and OUT/report.html.
+
+    The same command on the same folder carries on with the unfinished members. Exit
+    code 4 when some members failed (the others are aggregated; OUT/ensemble.json and the
+    report give each failure's reason).
+    """
+    from pathlib import Path
+
+    from .ensemble import (ENSEMBLE_FILE, EXIT_SOME_FAILED, ensemble_spec, parse_seeds,
+                           run_ensemble)
+
+    given = preset_name or config_file or sets or seeds or sweeps or images is not None
+    if given or not (Path(out) / ENSEMBLE_FILE).is_file():
+        from .config import resolve_config
+
+        analysis = _analysis(None, config_file, sets, **{"--images": ("images", images)})
+        spec = ensemble_spec(resolve_config(preset_name, config_file, None, sets),
+                             parse_seeds(seeds or "1"), sweeps, analysis=analysis,
+                             member_reports=member_reports)
+    else:
+        spec = None  # carry on with the folder's own member set
+    res = run_ensemble(out, spec, jobs=jobs, dask=dask_address, progress=progress,
+                       retry_failed=retry_failed, aggregate_only=aggregate_only,
+                       echo=click.echo)
+    if res.interrupted:
+        click.echo(f"interrupted; members checkpointed; carry on with the same command")
+        sys.exit(130)
+    click.echo(f"{len(res.finished)} of {len(res.members)} members finished: wrote "
+               f"{res.outputs.get('report')}")
+    if res.failed:
+        for name, reason in res.failed.items():
+            click.echo(f"mesoloop: member {name} failed: {reason}", err=True)
+        sys.exit(EXIT_SOME_FAILED)

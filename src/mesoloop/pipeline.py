@@ -331,6 +331,15 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
     params = {"images": analysis.images, "px_per_diameter": analysis.px_per_diameter,
               "line_width": analysis.line_width, "min_area": analysis.min_area,
               "probe": analysis.probe, "measures": list(measures)}
+    if not scalars and (run / rundir.SERIES_META).is_file():
+        # a series of the user's frames (analyse --format): its step and time columns too
+        try:
+            meta = json.loads((run / rundir.SERIES_META).read_text(encoding="utf-8"))
+            scalars = tuple(meta["scalars"])
+            provenance_extra = provenance_extra or {k: v for k, v in meta["request"].items()
+                                                    if k != "steps"}
+        except (OSError, ValueError, KeyError, TypeError):
+            raise InputError("is not readable", run / rundir.SERIES_META) from None
     if scalars:
         params["scalars"] = list(scalars)
     if rundir.RIGIDITY in measures:
@@ -339,6 +348,7 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
         t_start = time.perf_counter()
         rundir.clean_parts(run)
         paths = list_snapshots(run)
+        rundir.check_snapshots(run)
         work = _Work(run, paths, params, {}, {})
         for p in paths:
             rows = _cached_rows(run, p, params)
@@ -464,7 +474,7 @@ class StudyResult:
 
 def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=None,
               method=None, progress=False, engine=None, jobs=None, dask=None, start_from=None,
-              max_steps=None, engine_options=None, echo=None, measures=None):
+              max_steps=None, engine_options=None, echo=None, measures=None, report=True):
     """The whole study: DEM biaxial test, loops, indexes, statistics and the report.
 
     What ``mesoloop run`` does, stage by stage, on one run directory (held locked
@@ -501,6 +511,8 @@ def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=
         Receives one line per finished stage.
     measures : str or sequence of str, optional
         The measures of the snapshots (:func:`analyse_run`).
+    report : bool
+        Also write ``RUN/report.html`` (the last stage; an ensemble's members may skip it).
 
     Returns
     -------
@@ -542,7 +554,8 @@ def run_study(config=None, run_dir=None, *, analysis=None, resume=False, images=
         p = out.statistics.pca
         echo(f"statistics on {out.statistics.table.n_rows} rows: {p.n_components} "
              f"components, {p.cumulative_pct[p.n_components - 1]:.2f} % of the variance")
-        out.report = write_report(run, method=None if analysis.method == "auto"
-                                  else analysis.method)
-        echo(f"wrote {out.report}")
+        if report:
+            out.report = write_report(run, method=None if analysis.method == "auto"
+                                      else analysis.method)
+            echo(f"wrote {out.report}")
     return out
