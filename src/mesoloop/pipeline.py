@@ -331,6 +331,15 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
     params = {"images": analysis.images, "px_per_diameter": analysis.px_per_diameter,
               "line_width": analysis.line_width, "min_area": analysis.min_area,
               "probe": analysis.probe, "measures": list(measures)}
+    if not scalars and (run / rundir.SERIES_META).is_file():
+        # a series of the user's frames (analyse --format): its step and time columns too
+        try:
+            meta = json.loads((run / rundir.SERIES_META).read_text(encoding="utf-8"))
+            scalars = tuple(meta["scalars"])
+            provenance_extra = provenance_extra or {k: v for k, v in meta["request"].items()
+                                                    if k != "steps"}
+        except (OSError, ValueError, KeyError, TypeError):
+            raise InputError("is not readable", run / rundir.SERIES_META) from None
     if scalars:
         params["scalars"] = list(scalars)
     if rundir.RIGIDITY in measures:
@@ -339,6 +348,7 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
         t_start = time.perf_counter()
         rundir.clean_parts(run)
         paths = list_snapshots(run)
+        rundir.check_snapshots(run)
         work = _Work(run, paths, params, {}, {})
         for p in paths:
             rows = _cached_rows(run, p, params)

@@ -28,6 +28,8 @@ from fractions import Fraction
 import numpy as np
 from numba import njit, prange
 
+from .. import _threads
+
 __all__ = ["crossing_ids", "crossing_message", "crossings_of_faces", "find_crossings"]
 
 _EPS = 2.0**-53
@@ -466,6 +468,7 @@ def find_crossings(network):
     (see the module's notes). The cost is about linear in the number of contacts for
     branches of comparable lengths.
     """
+    _threads.prefer_openmp()  # the binned pair tests run threaded kernels
     empty = np.zeros((0, 2), dtype=np.int64)
     if network.n_contacts < 2:
         return empty
@@ -700,14 +703,21 @@ def _outer_edges(fstart, fvert, bounded):
 
 
 @njit(cache=True)
+def _bin_span(qxy, k, x0, y0, h, nx, ny):
+    """The first and last bin (ix0, iy0, ix1, iy1) that segment ``k``'s box covers."""
+    ix0 = max(min(int((min(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
+    iy0 = max(min(int((min(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+    ix1 = max(min(int((max(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
+    iy1 = max(min(int((max(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+    return ix0, iy0, ix1, iy1
+
+
+@njit(cache=True)
 def _query_bins(qxy, x0, y0, h, nx, ny):
     """Query segments registered in every bin their bounding box covers (CSR)."""
     count = np.zeros(nx * ny + 1, dtype=np.int64)
     for k in range(len(qxy)):
-        ix0 = max(min(int((min(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy0 = max(min(int((min(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
-        ix1 = max(min(int((max(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy1 = max(min(int((max(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+        ix0, iy0, ix1, iy1 = _bin_span(qxy, k, x0, y0, h, nx, ny)
         for ix in range(ix0, ix1 + 1):
             for iy in range(iy0, iy1 + 1):
                 count[ix * ny + iy + 1] += 1
@@ -715,10 +725,7 @@ def _query_bins(qxy, x0, y0, h, nx, ny):
     fill = start[:-1].copy()
     member = np.empty(start[-1], dtype=np.int64)
     for k in range(len(qxy)):
-        ix0 = max(min(int((min(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy0 = max(min(int((min(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
-        ix1 = max(min(int((max(qxy[k, 0], qxy[k, 2]) - x0) / h), nx - 1), 0)
-        iy1 = max(min(int((max(qxy[k, 1], qxy[k, 3]) - y0) / h), ny - 1), 0)
+        ix0, iy0, ix1, iy1 = _bin_span(qxy, k, x0, y0, h, nx, ny)
         for ix in range(ix0, ix1 + 1):
             for iy in range(iy0, iy1 + 1):
                 b = ix * ny + iy
@@ -826,6 +833,7 @@ def crossings_of_faces(network, mask, edges, fstart, fvert, fxy, area, perim, co
         As :func:`find_crossings`: pairs of contact indices (rows of
         ``network.contacts``); empty for a network that is planar as drawn.
     """
+    _threads.prefer_openmp()  # the face checks run threaded kernels
     if _certified(network, mask, edges, fstart, fvert, fxy, area, perim, contractible):
         return np.zeros((0, 2), dtype=np.int64)
     return find_crossings(network)
