@@ -970,6 +970,9 @@ def statistics_across(long, spec, method=None):
     kw = dict(n_components=ana.n_components, strain_scale=100.0 if ana.strain_percent
               else 1.0, max_iter=ana.varimax_max_iter, tol=ana.varimax_tol)
     rows = _hardening(long[long["method"] == method], ana.max_axial_strain)
+    # a snapshot is one observation of its member: named by both, so that the pooled rows
+    # of different members are not taken for repeats of one row
+    rows["snapshot"] = rows["member"].astype(str) + "/" + rows["snapshot"].astype(str)
     pooled = analyse_table(_stats_rows(rows, method), **kw)
     groups = rows["member"].to_numpy()
     comps = pooled.pca.component_names
