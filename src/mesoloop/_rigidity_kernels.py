@@ -134,6 +134,20 @@ def _find_root(parent, a):
 
 
 @njit(cache=True)
+def _search_arrays(n):
+    """The work arrays of the pebble searches on ``n`` vertices, zeroed.
+
+    ``seen`` (generation stamps), ``gen`` (the current one), ``pv``/``ps`` (predecessor and
+    slot on the path), ``stack``/``ptr`` (the depth-first stack), ``visited``/``nvis`` (the
+    vertices a search saw).
+    """
+    return (np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64),
+            np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+            np.zeros(n + 1, dtype=np.int64), np.zeros(n + 1, dtype=np.int64),
+            np.zeros(2 * n + 2, dtype=np.int64), np.zeros(1, dtype=np.int64))
+
+
+@njit(cache=True)
 def pebble_game(n, k, l, eu, ev, play):
     """Play the (k, l) pebble game on the edges in order.
 
@@ -171,14 +185,7 @@ def pebble_game(n, k, l, eu, ev, play):
     m = len(eu)
     out = -np.ones((n, k), dtype=np.int64)
     independent = np.zeros(m, dtype=np.bool_)
-    seen = np.zeros(n, dtype=np.int64)
-    gen = np.zeros(1, dtype=np.int64)
-    pv = np.zeros(n, dtype=np.int64)
-    ps = np.zeros(n, dtype=np.int64)
-    stack = np.zeros(n + 1, dtype=np.int64)
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    visited = np.zeros(2 * n + 2, dtype=np.int64)
-    nvis = np.zeros(1, dtype=np.int64)
+    seen, gen, pv, ps, stack, ptr, visited, nvis = _search_arrays(n)
     merge = l <= k
     parent = np.arange(n)
     block = -np.ones(n, dtype=np.int64)
@@ -318,14 +325,7 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge, disjoint):
     vlabel = -np.ones(n, dtype=np.int64)
     mstamp = -np.ones(n, dtype=np.int64)
     mval = np.zeros(n, dtype=np.int8)
-    seen = np.zeros(n, dtype=np.int64)
-    gen = np.zeros(1, dtype=np.int64)
-    pv = np.zeros(n, dtype=np.int64)
-    ps = np.zeros(n, dtype=np.int64)
-    stack = np.zeros(n + 1, dtype=np.int64)
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    visited = np.zeros(2 * n + 2, dtype=np.int64)
-    nvis = np.zeros(1, dtype=np.int64)
+    seen, gen, pv, ps, stack, ptr, visited, nvis = _search_arrays(n)
     queue = np.zeros(n, dtype=np.int64)
     ident = np.arange(n)
     mv = np.zeros(n + m + 1, dtype=np.int64)
@@ -561,14 +561,7 @@ def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
     pin_head = -np.ones(n, dtype=np.int64)
     independent = np.zeros(m, dtype=np.bool_)
     parent = np.arange(cap_v)
-    seen = np.zeros(cap_v, dtype=np.int64)
-    gen = np.zeros(1, dtype=np.int64)
-    pv = np.zeros(cap_v, dtype=np.int64)
-    ps = np.zeros(cap_v, dtype=np.int64)
-    stack = np.zeros(cap_v + 1, dtype=np.int64)
-    ptr = np.zeros(cap_v + 1, dtype=np.int64)
-    visited = np.zeros(2 * cap_v + 2, dtype=np.int64)
-    nvis = np.zeros(1, dtype=np.int64)
+    seen, gen, pv, ps, stack, ptr, visited, nvis = _search_arrays(cap_v)
     in_r = np.zeros(cap_v, dtype=np.int64)
     inner = np.zeros(cap_v, dtype=np.int64)
     mem = np.zeros(cap_v, dtype=np.int64)
