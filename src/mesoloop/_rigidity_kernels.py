@@ -290,6 +290,42 @@ def _probe(w, cur, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr, visited,
 
 
 @njit(cache=True)
+def _grow_cluster(u, v, cid, out, k, eu, ev, adj_start, adj_edge, mstamp, mval, queue,
+                  seen, gen, stack, ptr, visited, nvis):
+    """The rigid cluster ``cid`` around the pinned edge (u, v), breadth first.
+
+    A neighbour that cannot get a free pebble is rigid with the cluster, and so is every
+    vertex its failed search saw. Marks them ``mstamp == cid``, ``mval == _RIGID``, lists
+    them in ``queue`` (u and v first) and returns how many.
+    """
+    mstamp[u] = cid
+    mval[u] = _RIGID
+    mstamp[v] = cid
+    mval[v] = _RIGID
+    queue[0] = u
+    queue[1] = v
+    nq = 2
+    q = 0
+    while q < nq:
+        a = queue[q]
+        q += 1
+        for t in range(adj_start[a], adj_start[a + 1]):
+            f = adj_edge[t]
+            w = eu[f] + ev[f] - a
+            if w == a or mstamp[w] == cid:
+                continue
+            if not _probe(w, cid, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr,
+                          visited, nvis):
+                for s in range(nvis[0]):
+                    x = visited[s]
+                    mstamp[x] = cid
+                    mval[x] = _RIGID
+                    queue[nq] = x
+                    nq += 1
+    return nq
+
+
+@njit(cache=True)
 def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge, disjoint):
     """Decompose the edges into rigid clusters (Jacobs and Hendrickson 1997).
 
@@ -345,30 +381,8 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge, disjoint):
                        visited, nvis)
         if have > l:
             continue
-        mstamp[u] = cid
-        mval[u] = _RIGID
-        mstamp[v] = cid
-        mval[v] = _RIGID
-        queue[0] = u
-        queue[1] = v
-        nq = 2
-        q = 0
-        while q < nq:
-            a = queue[q]
-            q += 1
-            for t in range(adj_start[a], adj_start[a + 1]):
-                f = adj_edge[t]
-                w = eu[f] + ev[f] - a
-                if w == a or mstamp[w] == cid:
-                    continue
-                if not _probe(w, cid, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr,
-                              visited, nvis):
-                    for s in range(nvis[0]):
-                        x = visited[s]
-                        mstamp[x] = cid
-                        mval[x] = _RIGID
-                        queue[nq] = x
-                        nq += 1
+        nq = _grow_cluster(u, v, cid, out, k, eu, ev, adj_start, adj_edge, mstamp, mval,
+                           queue, seen, gen, stack, ptr, visited, nvis)
         if nmem + nq > len(mv):
             mv = _grown(mv, 2 * (nmem + nq))
             mc = _grown(mc, 2 * (nmem + nq))
