@@ -31,10 +31,14 @@ RUN = textwrap.dedent("""
 """)
 
 
-def _run(user=""):
+def _run(user="", script=RUN):
+    """Run ``script`` in a fresh process with no NUMBA_THREADING variables; its last two lines.
+
+    ``user`` is the code the script runs before it needs threads (the user's own setting).
+    """
     environ = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
-    out = subprocess.run([sys.executable, "-c", RUN, user], env=environ, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", script, user], env=environ,
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     first, layer = out.stdout.strip().splitlines()[-2:]
     return first, layer

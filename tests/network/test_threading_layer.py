@@ -5,14 +5,11 @@ user's own choice wins; importing mesoloop changes nothing (the unit tests of
 :func:`mesoloop._threads.prefer_openmp` itself are in tests/dem/test_threading_layer.py).
 """
 
-import os
-import subprocess
-import sys
 import textwrap
 
 import pytest
 
-NUMBA_DEFAULT = ["tbb", "omp", "workqueue"]
+from ..dem.test_threading_layer import NUMBA_DEFAULT, _openmp_loads, _run
 
 RUN = textwrap.dedent("""
     import os, sys
@@ -29,26 +26,10 @@ RUN = textwrap.dedent("""
 """)
 
 
-def _run(user=""):
-    environ = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
-    out = subprocess.run([sys.executable, "-c", RUN, user], env=environ, capture_output=True,
-                         text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    return out.stdout.strip().splitlines()[-2:]
-
-
-def _openmp_loads():
-    try:
-        from numba.np.ufunc import omppool  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 @pytest.mark.skipif(not _openmp_loads(), reason="numba's OpenMP layer does not load here")
 def test_find_loops_gets_openmp_and_a_user_setting_wins():
-    first, layer = _run()
+    first, layer = _run(script=RUN)
     assert first == f"{NUMBA_DEFAULT} []"
     assert layer == "omp ['omp', 'tbb', 'workqueue']"
-    assert _run("numba.config.THREADING_LAYER_PRIORITY = ['workqueue', 'omp', 'tbb']")[1] \
-        == "workqueue ['workqueue', 'omp', 'tbb']"
+    user = "numba.config.THREADING_LAYER_PRIORITY = ['workqueue', 'omp', 'tbb']"
+    assert _run(user, script=RUN)[1] == "workqueue ['workqueue', 'omp', 'tbb']"
