@@ -48,6 +48,21 @@ def _has_cover(out, v, k):
 
 
 @njit(cache=True)
+def _next_out_edge(stack, ptr, top, out, k):
+    """One step of a depth-first search over covered edges: ``(top, v, slot, e)``.
+
+    ``e`` is the next edge that the vertex on top of the stack covers (its pebble
+    ``slot``), or -1 where that slot is free or the vertex is exhausted (then popped).
+    """
+    v = stack[top]
+    if ptr[top] >= k:
+        return top - 1, v, -1, -1
+    slot = ptr[top]
+    ptr[top] += 1
+    return top, v, slot, out[v, slot]
+
+
+@njit(cache=True)
 def _bring(src, other, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, visited,
            nvis):
     """Move one free pebble to ``src`` along a directed path, never taking ``other``'s.
@@ -67,13 +82,7 @@ def _bring(src, other, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, vi
     stack[0] = src
     ptr[0] = 0
     while top >= 0:
-        v = stack[top]
-        if ptr[top] >= k:
-            top -= 1
-            continue
-        slot = ptr[top]
-        ptr[top] += 1
-        e = out[v, slot]
+        top, v, slot, e = _next_out_edge(stack, ptr, top, out, k)
         if e < 0:
             continue
         w = _find_root(parent, eu[e]) + _find_root(parent, ev[e]) - v
@@ -253,13 +262,7 @@ def _probe(w, cur, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr, visited,
     stack[0] = w
     ptr[0] = 0
     while top >= 0:
-        v = stack[top]
-        if ptr[top] >= k:
-            top -= 1
-            continue
-        slot = ptr[top]
-        ptr[top] += 1
-        e = out[v, slot]
+        top, v, slot, e = _next_out_edge(stack, ptr, top, out, k)
         if e < 0:
             continue
         x = eu[e] + ev[e] - v
