@@ -510,6 +510,15 @@ def component_scores(data, coefficients, mean, std):
     return ((x - mu) / sd) @ b
 
 
+def _eigen_descending(r):
+    """Eigenvalues (descending; those below 1e-13 p in size set to 0) and eigenvectors."""
+    p = r.shape[0]
+    w, v = np.linalg.eigh(r)
+    order = np.argsort(-w, kind="stable")
+    w, v = w[order], v[:, order]
+    return np.where(np.abs(w) < 1e-13 * p, 0.0, w), v
+
+
 def pca(
     data,
     variables=None,
@@ -559,10 +568,7 @@ def pca(
     x, names = _as_matrix(data, variables, source, min_rows=None)
     p = x.shape[1]
     r = _correlation(x)
-    w, v = np.linalg.eigh(r)
-    order = np.argsort(-w, kind="stable")
-    w, v = w[order], v[:, order]
-    w = np.where(np.abs(w) < 1e-13 * p, 0.0, w)
+    w, v = _eigen_descending(r)
     try:
         m, rule = n_components_by_rule(w, n_components, min_eigenvalue, cumulative_pct)
     except InputError as exc:
