@@ -48,6 +48,21 @@ def _has_cover(out, v, k):
 
 
 @njit(cache=True)
+def _next_out_edge(stack, ptr, top, out, k):
+    """One step of a depth-first search over covered edges: ``(top, v, slot, e)``.
+
+    ``e`` is the next edge that the vertex on top of the stack covers (its pebble
+    ``slot``), or -1 where that slot is free or the vertex is exhausted (then popped).
+    """
+    v = stack[top]
+    if ptr[top] >= k:
+        return top - 1, v, -1, -1
+    slot = ptr[top]
+    ptr[top] += 1
+    return top, v, slot, out[v, slot]
+
+
+@njit(cache=True)
 def _bring(src, other, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, visited,
            nvis):
     """Move one free pebble to ``src`` along a directed path, never taking ``other``'s.
@@ -67,13 +82,7 @@ def _bring(src, other, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr, vi
     stack[0] = src
     ptr[0] = 0
     while top >= 0:
-        v = stack[top]
-        if ptr[top] >= k:
-            top -= 1
-            continue
-        slot = ptr[top]
-        ptr[top] += 1
-        e = out[v, slot]
+        top, v, slot, e = _next_out_edge(stack, ptr, top, out, k)
         if e < 0:
             continue
         w = _find_root(parent, eu[e]) + _find_root(parent, ev[e]) - v
@@ -134,6 +143,20 @@ def _find_root(parent, a):
 
 
 @njit(cache=True)
+def _search_arrays(n):
+    """The work arrays of the pebble searches on ``n`` vertices, zeroed.
+
+    ``seen`` (generation stamps), ``gen`` (the current one), ``pv``/``ps`` (predecessor and
+    slot on the path), ``stack``/``ptr`` (the depth-first stack), ``visited``/``nvis`` (the
+    vertices a search saw).
+    """
+    return (np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64),
+            np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+            np.zeros(n + 1, dtype=np.int64), np.zeros(n + 1, dtype=np.int64),
+            np.zeros(2 * n + 2, dtype=np.int64), np.zeros(1, dtype=np.int64))
+
+
+@njit(cache=True)
 def pebble_game(n, k, l, eu, ev, play):
     """Play the (k, l) pebble game on the edges in order.
 
@@ -171,14 +194,7 @@ def pebble_game(n, k, l, eu, ev, play):
     m = len(eu)
     out = -np.ones((n, k), dtype=np.int64)
     independent = np.zeros(m, dtype=np.bool_)
-    seen = np.zeros(n, dtype=np.int64)
-    gen = np.zeros(1, dtype=np.int64)
-    pv = np.zeros(n, dtype=np.int64)
-    ps = np.zeros(n, dtype=np.int64)
-    stack = np.zeros(n + 1, dtype=np.int64)
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    visited = np.zeros(2 * n + 2, dtype=np.int64)
-    nvis = np.zeros(1, dtype=np.int64)
+    seen, gen, pv, ps, stack, ptr, visited, nvis = _search_arrays(n)
     merge = l <= k
     parent = np.arange(n)
     block = -np.ones(n, dtype=np.int64)
@@ -246,13 +262,7 @@ def _probe(w, cur, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr, visited,
     stack[0] = w
     ptr[0] = 0
     while top >= 0:
-        v = stack[top]
-        if ptr[top] >= k:
-            top -= 1
-            continue
-        slot = ptr[top]
-        ptr[top] += 1
-        e = out[v, slot]
+        top, v, slot, e = _next_out_edge(stack, ptr, top, out, k)
         if e < 0:
             continue
         x = eu[e] + ev[e] - v
@@ -280,6 +290,42 @@ def _probe(w, cur, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr, visited,
         stack[top] = x
         ptr[top] = 0
     return False
+
+
+@njit(cache=True)
+def _grow_cluster(u, v, cid, out, k, eu, ev, adj_start, adj_edge, mstamp, mval, queue,
+                  seen, gen, stack, ptr, visited, nvis):
+    """The rigid cluster ``cid`` around the pinned edge (u, v), breadth first.
+
+    A neighbour that cannot get a free pebble is rigid with the cluster, and so is every
+    vertex its failed search saw. Marks them ``mstamp == cid``, ``mval == _RIGID``, lists
+    them in ``queue`` (u and v first) and returns how many.
+    """
+    mstamp[u] = cid
+    mval[u] = _RIGID
+    mstamp[v] = cid
+    mval[v] = _RIGID
+    queue[0] = u
+    queue[1] = v
+    nq = 2
+    q = 0
+    while q < nq:
+        a = queue[q]
+        q += 1
+        for t in range(adj_start[a], adj_start[a + 1]):
+            f = adj_edge[t]
+            w = eu[f] + ev[f] - a
+            if w == a or mstamp[w] == cid:
+                continue
+            if not _probe(w, cid, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr,
+                          visited, nvis):
+                for s in range(nvis[0]):
+                    x = visited[s]
+                    mstamp[x] = cid
+                    mval[x] = _RIGID
+                    queue[nq] = x
+                    nq += 1
+    return nq
 
 
 @njit(cache=True)
@@ -318,14 +364,7 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge, disjoint):
     vlabel = -np.ones(n, dtype=np.int64)
     mstamp = -np.ones(n, dtype=np.int64)
     mval = np.zeros(n, dtype=np.int8)
-    seen = np.zeros(n, dtype=np.int64)
-    gen = np.zeros(1, dtype=np.int64)
-    pv = np.zeros(n, dtype=np.int64)
-    ps = np.zeros(n, dtype=np.int64)
-    stack = np.zeros(n + 1, dtype=np.int64)
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    visited = np.zeros(2 * n + 2, dtype=np.int64)
-    nvis = np.zeros(1, dtype=np.int64)
+    seen, gen, pv, ps, stack, ptr, visited, nvis = _search_arrays(n)
     queue = np.zeros(n, dtype=np.int64)
     ident = np.arange(n)
     mv = np.zeros(n + m + 1, dtype=np.int64)
@@ -345,30 +384,8 @@ def rigid_clusters(n, k, l, eu, ev, out, adj_start, adj_edge, disjoint):
                        visited, nvis)
         if have > l:
             continue
-        mstamp[u] = cid
-        mval[u] = _RIGID
-        mstamp[v] = cid
-        mval[v] = _RIGID
-        queue[0] = u
-        queue[1] = v
-        nq = 2
-        q = 0
-        while q < nq:
-            a = queue[q]
-            q += 1
-            for t in range(adj_start[a], adj_start[a + 1]):
-                f = adj_edge[t]
-                w = eu[f] + ev[f] - a
-                if w == a or mstamp[w] == cid:
-                    continue
-                if not _probe(w, cid, out, k, eu, ev, mstamp, mval, seen, gen, stack, ptr,
-                              visited, nvis):
-                    for s in range(nvis[0]):
-                        x = visited[s]
-                        mstamp[x] = cid
-                        mval[x] = _RIGID
-                        queue[nq] = x
-                        nq += 1
+        nq = _grow_cluster(u, v, cid, out, k, eu, ev, adj_start, adj_edge, mstamp, mval,
+                           queue, seen, gen, stack, ptr, visited, nvis)
         if nmem + nq > len(mv):
             mv = _grown(mv, 2 * (nmem + nq))
             mc = _grown(mc, 2 * (nmem + nq))
@@ -561,14 +578,7 @@ def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
     pin_head = -np.ones(n, dtype=np.int64)
     independent = np.zeros(m, dtype=np.bool_)
     parent = np.arange(cap_v)
-    seen = np.zeros(cap_v, dtype=np.int64)
-    gen = np.zeros(1, dtype=np.int64)
-    pv = np.zeros(cap_v, dtype=np.int64)
-    ps = np.zeros(cap_v, dtype=np.int64)
-    stack = np.zeros(cap_v + 1, dtype=np.int64)
-    ptr = np.zeros(cap_v + 1, dtype=np.int64)
-    visited = np.zeros(2 * cap_v + 2, dtype=np.int64)
-    nvis = np.zeros(1, dtype=np.int64)
+    seen, gen, pv, ps, stack, ptr, visited, nvis = _search_arrays(cap_v)
     in_r = np.zeros(cap_v, dtype=np.int64)
     inner = np.zeros(cap_v, dtype=np.int64)
     mem = np.zeros(cap_v, dtype=np.int64)
