@@ -806,8 +806,10 @@ def member_states(run, method=None):
     -------
     dict
         ``peak_q_over_sigma3``, ``peak_axial_strain``, ``eps_v_at_2pct``, ``eps_v_end``,
-        ``eps_v_min``, ``eps_v_min_strain``, ``residual_q_over_sigma3`` and
-        ``<column>_<state>`` for omega_i, A_i, n_loops, coordination_number.
+        ``eps_v_min``, ``eps_v_min_strain``, ``residual_q_over_sigma3``,
+        ``<column>_<state>`` for omega_i, A_i, n_loops, coordination_number, and the mean
+        loop order ``mean_sides_<state>`` / ``mean_junction_sides_<state>`` (the mean side
+        count of the exact loops of 3 sides or more, by particles / by junctions).
     """
     from .report.summary import RESIDUAL_SHARE
 
@@ -835,7 +837,26 @@ def member_states(run, method=None):
         vals = s[col].to_numpy(float)
         for state in STATE_NAMES:
             out[f"{col}_{state}"] = float(np.mean(vals[at[state]]))
+    stems = s["snapshot"].astype(str).to_numpy()
+    for state in STATE_NAMES:
+        order = _loop_order(run, stems[at[state]])
+        out[f"mean_sides_{state}"], out[f"mean_junction_sides_{state}"] = order
     return out
+
+
+def _loop_order(run, stems):
+    """The mean loop order at some snapshots: the mean side count of their exact loops
+    (``loops/<stem>_graph.csv``; loops of 3 sides or more), by particles and by junctions;
+    NaN where a table is missing."""
+    sides, junctions = [], []
+    for stem in stems:
+        path = Path(run) / rundir.LOOPS_DIR / f"{stem}_{rundir.GRAPH}.csv"
+        if not path.is_file():
+            return math.nan, math.nan
+        t = pd.read_csv(path, usecols=["sides", "junction_sides"])
+        sides.append(t.loc[t["sides"] >= 3, "sides"].mean())
+        junctions.append(t.loc[t["junction_sides"] >= 3, "junction_sides"].mean())
+    return float(np.mean(sides)), float(np.mean(junctions))
 
 
 def _method(spec):
