@@ -665,8 +665,7 @@ def _history(run):
 INDEX_BAND_COLUMNS = (*rundir.NUMBER_COLUMNS, *rundir.AREA_COLUMNS, "n_loops",
                       "coordination_number")
 #: Columns of the members' loading history with bands (those a member has).
-HISTORY_BAND_COLUMNS = ("q_over_sigma3", "volumetric_strain", "coordination_number",
-                        "fabric_anisotropy", "sin_phi_walls")
+HISTORY_BAND_COLUMNS = ("q_over_sigma3", *rundir.HISTORY_BAND_COLUMNS)
 
 
 def _grid(strain):
@@ -1058,16 +1057,20 @@ CURVATURE_WINDOW = 0.005       # E: max curvature of omega_3 "coincides" with mi
 EULER_R = 0.9                  # N_l "highly similar" to Z
 VOLUME_R = 0.8                 # A_6+ "similar" to eps_v
 
+# the index names are rundir's (one owner): omega_3 .. omega_6+, A_3 .. A_6+
+_W3, _W4, _W5, _W6 = rundir.NUMBER_COLUMNS
+_A3, _A4, _A5, _A6 = rundir.AREA_COLUMNS
+
 CLAIMS = (
-    ("omega3_falls", "omega_3 at the peak is below omega_3 at the start",
-     "omega_3(peak) - omega_3(start)", "points"),
-    ("omega6_rises", "omega_6+ at the peak is above omega_6+ at the start",
-     "omega_6+(peak) - omega_6+(start)", "points"),
-    ("omega45_constant", f"omega_4 and omega_5 each move by less than {CONSTANT_POINTS:g} "
+    ("omega3_falls", f"{_W3} at the peak is below {_W3} at the start",
+     f"{_W3}(peak) - {_W3}(start)", "points"),
+    ("omega6_rises", f"{_W6} at the peak is above {_W6} at the start",
+     f"{_W6}(peak) - {_W6}(start)", "points"),
+    ("omega45_constant", f"{_W4} and {_W5} each move by less than {CONSTANT_POINTS:g} "
      "points over the test", "max over i=4,5 of (max - min of omega_i)", "points"),
-    ("curvature_at_min_eps_v", f"the largest curvature of omega_3 lies within "
+    ("curvature_at_min_eps_v", f"the largest curvature of {_W3} lies within "
      f"{100 * CURVATURE_WINDOW:g} % axial strain of the minimum of eps_v",
-     "strain of max curvature of omega_3 - strain of min eps_v", "% strain"),
+     f"strain of max curvature of {_W3} - strain of min eps_v", "% strain"),
     ("nl_falls_faster_before_peak", "N_l falls faster before the peak than after it",
      "mean rate of fall of N_l / N_l(start) before the peak - after it", "% per % strain"),
     ("nl_tracks_z", f"N_l and Z are correlated over the test with r > {EULER_R:g}",
@@ -1075,9 +1078,9 @@ CLAIMS = (
     ("loops_active_in_contraction", "N_l changes faster while the sample contracts "
      "(eps_v <= 0) than while it dilates",
      "mean |dN_l/de_a| / N_l(start) in contraction - in dilation", "% per % strain"),
-    ("a6_rises_others_fall", "A_6+ at the end is above its start value, A_3, A_4 and A_5 "
-     "each below theirs", "A_6+(end) - A_6+(start)", "points"),
-    ("a6_tracks_eps_v", f"A_6+ and eps_v are correlated over the test with r > {VOLUME_R:g}",
+    ("a6_rises_others_fall", f"{_A6} at the end is above its start value, {_A3}, {_A4} and "
+     f"{_A5} each below theirs", f"{_A6}(end) - {_A6}(start)", "points"),
+    ("a6_tracks_eps_v", f"{_A6} and eps_v are correlated over the test with r > {VOLUME_R:g}",
      "Pearson r(A_6+, eps_v)", ""),
 )
 
@@ -1121,13 +1124,13 @@ def member_claims(run, method=None):
     z = s["coordination_number"].to_numpy(float)
     epk = 100 * st["peak_axial_strain"]
     out = {}
-    d = 100 * (st["omega_3_peak"] - st["omega_3_start"])
+    d = 100 * (st[f"{_W3}_peak"] - st[f"{_W3}_start"])
     out["omega3_falls"] = (d, d < 0)
-    d = 100 * (st["omega_6+_peak"] - st["omega_6+_start"])
+    d = 100 * (st[f"{_W6}_peak"] - st[f"{_W6}_start"])
     out["omega6_rises"] = (d, d > 0)
-    d = max(np.ptp(pts["omega_4"]), np.ptp(pts["omega_5"]))
+    d = max(np.ptp(pts[_W4]), np.ptp(pts[_W5]))
     out["omega45_constant"] = (float(d), d < CONSTANT_POINTS)
-    d = _curvature_argmax(e, pts["omega_3"]) - 100 * st["eps_v_min_strain"]
+    d = _curvature_argmax(e, pts[_W3]) - 100 * st["eps_v_min_strain"]
     out["curvature_at_min_eps_v"] = (d, abs(d) <= 100 * CURVATURE_WINDOW)
     n0 = nl[0] if len(nl) and nl[0] > 0 else math.nan
     before = _rate(e, nl, e[0], epk)
@@ -1144,10 +1147,10 @@ def member_claims(run, method=None):
     d = (100 * (np.mean(rate[mid]) - np.mean(rate[~mid])) / n0
          if mid.any() and (~mid).any() else math.nan)
     out["loops_active_in_contraction"] = (d, d > 0)
-    d = st["A_6+_residual"] - st["A_6+_start"]
-    others = all(st[f"{c}_residual"] < st[f"{c}_start"] for c in ("A_3", "A_4", "A_5"))
+    d = st[f"{_A6}_residual"] - st[f"{_A6}_start"]
+    others = all(st[f"{c}_residual"] < st[f"{c}_start"] for c in (_A3, _A4, _A5))
     out["a6_rises_others_fall"] = (100 * d, bool(d > 0 and others))
-    r = float(np.corrcoef(pts["A_6+"], ev)[0, 1]) if len(e) > 2 else math.nan
+    r = float(np.corrcoef(pts[_A6], ev)[0, 1]) if len(e) > 2 else math.nan
     out["a6_tracks_eps_v"] = (r, r > VOLUME_R)
     return {k: (float(v), bool(ok) and math.isfinite(float(v))) for k, (v, ok) in out.items()}
 

@@ -39,7 +39,7 @@ __all__ = [
     "SIMULATION_META", "IMAGES_DIR", "LOOPS_DIR", "INDEXES", "INDEXES_META", "STATS_DIR", "PCA_FILE",
     "REGRESSION_FILE", "PCA", "REGRESSION", "GRAPH", "GRAPH_JUNCTIONS", "IMAGE", "IMAGE_BENDS",
     "REPORT", "FIGURES_DIR", "LOCK", "LOCK_OWNER", "DEM_PHASES",
-    "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
+    "HISTORY_COLUMNS", "HISTORY_INT_COLUMNS", "HISTORY_NUMERIC_COLUMNS", "HISTORY_BAND_COLUMNS", "STAGES", "SNAPSHOT_INDEX_COLUMNS",
     "LOOP_TYPES", "NUMBER_COLUMNS", "AREA_COLUMNS", "INDEX_COLUMNS", "MACRO_COLUMNS",
     "STRAIN_COLUMNS", "METHODS", "METHOD_DEFINITIONS", "LOOPS", "RIGIDITY", "CHAINS",
     "TRANSITIONS", "MEASURES", "DEFAULT_MEASURES", "RIGID_LOOP_COLUMNS", "RIGIDITY_COLUMNS",
@@ -107,6 +107,10 @@ HISTORY_INT_COLUMNS = ("step", "n_contacts", "n_rattlers")
 HISTORY_NUMERIC_COLUMNS = tuple(c for c in HISTORY_COLUMNS if c != "stage")
 #: Values of the ``stage`` column (``done``: the state after the last record).
 STAGES = ("isotropic", "biaxial", "done")
+#: The columns of ``history.csv`` that an ensemble's bands follow over strain (beside
+#: q / sigma3, which is derived from two of them).
+HISTORY_BAND_COLUMNS = ("volumetric_strain", "coordination_number", "fabric_anisotropy",
+                        "sin_phi_walls")
 
 #: Columns of ``snapshots/index.csv``.
 SNAPSHOT_INDEX_COLUMNS = ("file", "step", "time", "axial_strain", "volumetric_strain", "q")

@@ -108,15 +108,13 @@ def sweep_figure(sweep_states, key, quantities):
     return fig
 
 
+_W3, _W6 = rundir.NUMBER_COLUMNS[0], rundir.NUMBER_COLUMNS[-1]
 _STATE_PLOTS = (("peak_q_over_sigma3", "peak q / sigma3", 1.0),
                 ("peak_axial_strain", "axial strain at the peak (%)", 100.0),
                 ("eps_v_end", "eps_v at the end (%)", 100.0),
-                ("omega_3_start", "omega_3 at the start (%)", 100.0),
-                ("omega_3_peak", "omega_3 at the peak (%)", 100.0),
-                ("omega_3_residual", "omega_3 residual (%)", 100.0),
-                ("omega_6+_start", "omega_6+ at the start (%)", 100.0),
-                ("omega_6+_peak", "omega_6+ at the peak (%)", 100.0),
-                ("omega_6+_residual", "omega_6+ residual (%)", 100.0),
+                *((f"{w}_{state}", f"{w} {words} (%)", 100.0) for w in (_W3, _W6)
+                  for state, words in (("start", "at the start"), ("peak", "at the peak"),
+                                       ("residual", "residual"))),
                 ("mean_junction_sides_peak", "mean loop order at the peak (junctions)", 1.0),
                 ("mean_junction_sides_residual", "mean loop order residual (junctions)",
                  1.0),
