@@ -97,13 +97,20 @@ GRID = 1e-4
 def parse_seeds(text):
     """Seeds from ``"N"`` (0 .. N-1) or ``"A-B"`` (A .. B, both included).
 
+    Parameters
+    ----------
+    text : str or int
+        ``"N"`` with N >= 1, or ``"A-B"`` with 0 <= A <= B (surrounding blanks ignored).
+
     Returns
     -------
     tuple of int
+        The seeds in increasing order.
 
     Raises
     ------
     InputError
+        The text is neither form (named after ``--seeds``).
     """
     s = str(text).strip()
     try:
@@ -128,10 +135,24 @@ def parse_sweep(item):
     one (``fire``), as ``--set`` reads it; whether the configuration accepts a value is
     decided per member (a refused value makes that member fail, not the ensemble).
 
+    Parameters
+    ----------
+    item : str
+        ``section.key=V1,V2,...``; the key must be one the configuration knows
+        (``analysis.KEY`` too), not ``sample.seed`` (given with ``--seeds``).
+
     Returns
     -------
     key : str
+        ``section.key``.
     values : tuple
+        The values in the order given, none repeated.
+
+    Raises
+    ------
+    InputError
+        No ``=`` or no section, an unknown key, ``sample.seed``, an empty or repeated
+        value (named after ``--sweep``).
     """
     from .config import spec_of
 
@@ -195,7 +216,21 @@ class EnsembleSpec:
 
     def configs(self):
         """The base :class:`~mesoloop.config.DEMConfig` and
-        :class:`~mesoloop.config.AnalysisConfig`."""
+        :class:`~mesoloop.config.AnalysisConfig`.
+
+        Returns
+        -------
+        config : DEMConfig
+            The defaults with :attr:`base` applied.
+        analysis : AnalysisConfig
+            The defaults with :attr:`analysis` applied.
+
+        Raises
+        ------
+        InputError
+            A value of :attr:`base` or :attr:`analysis` is refused (named after
+            ``ensemble.toml``).
+        """
         from .config import AnalysisConfig, DEMConfig, replace_analysis, replace_values
 
         return (replace_values(DEMConfig(), self.base, source=ENSEMBLE_FILE),
@@ -256,7 +291,25 @@ def ensemble_spec(base, seeds, sweeps=(), analysis=None, member_reports=True):
 
 
 def read_spec(ens_dir):
-    """The :class:`EnsembleSpec` of ``ENS/ensemble.toml``."""
+    """The :class:`EnsembleSpec` of ``ENS/ensemble.toml``.
+
+    Parameters
+    ----------
+    ens_dir : str or os.PathLike
+        The ensemble folder.
+
+    Returns
+    -------
+    EnsembleSpec
+        Its values read through the configuration's own readers, so that they compare
+        equal to those of a spec made anew by :func:`ensemble_spec`.
+
+    Raises
+    ------
+    InputError
+        The file is missing, is not TOML, lacks ``[ensemble]`` or its ``seeds``, or holds
+        a value the configuration refuses.
+    """
     import dataclasses
 
     from .config import (ANALYSIS, AnalysisConfig, DEMConfig, replace_analysis,
@@ -305,9 +358,16 @@ class Member:
 def members_of(spec):
     """The members of an ensemble, in order (swept values outermost, then the seeds).
 
+    Parameters
+    ----------
+    spec : EnsembleSpec
+
     Returns
     -------
     list of Member
+        One per combination of the swept values and seed; a member whose values the
+        configuration refuses has ``config`` and ``analysis`` None and the reason in
+        ``error`` (the others still run).
     """
     from .config import ANALYSIS, replace_analysis, replace_values
 
@@ -631,11 +691,27 @@ def _member_method(table):
 def ensemble_indexes(ens_dir, spec, members, status=None):
     """Every finished member's ``indexes.csv`` in one long table.
 
+    Parameters
+    ----------
+    ens_dir : str or os.PathLike
+        The ensemble folder (members under ``members/<name>/``).
+    spec : EnsembleSpec
+    members : sequence of Member
+        From :func:`members_of`.
+    status : dict, optional
+        Member name to its record of ``ensemble.json`` (a dict with ``"status"``); only
+        members whose status is ``"finished"`` are read. Default: every member.
+
     Returns
     -------
     pandas.DataFrame
         ``member``, the swept keys, ``seed``, then the members' columns (in the first
         member's order; a column a member lacks is empty in its rows). Members in order.
+
+    Raises
+    ------
+    InputError
+        No member is finished.
     """
     frames = []
     for m in members:
@@ -716,6 +792,16 @@ def bootstrap_ci(x):
     ``scipy.stats.bootstrap``, percentile method, :data:`N_RESAMPLES` resamples drawn from
     ``numpy.random.default_rng(BOOTSTRAP_SEED)``; NaN where n < 2. Every column gets the
     same draws, so a column's interval is the one it gets alone.
+
+    Parameters
+    ----------
+    x : array_like, shape (n, ...)
+        n samples (members) of each cell along the first axis.
+
+    Returns
+    -------
+    low, high : numpy.ndarray, shape x.shape[1:]
+        The interval's bounds per cell, in the unit of ``x``; NaN where n < 2.
     """
     from scipy import stats
 
@@ -744,9 +830,25 @@ def band_table(ens_dir, spec, members, status):
     method; q/sigma3 (``q_over_sigma3``), volumetric_strain, coordination_number,
     fabric_anisotropy and sin_phi_walls of the history.
 
+    Parameters
+    ----------
+    ens_dir : str or os.PathLike
+        The ensemble folder.
+    spec : EnsembleSpec
+    members : sequence of Member
+        From :func:`members_of`; their order sets the order of the sweep values.
+    status : dict
+        Member name to its record of ``ensemble.json``; only ``"finished"`` members count.
+
     Returns
     -------
     pandas.DataFrame
+        One row per cell: the swept keys, ``source``, ``method`` (empty for the history),
+        ``quantity``, ``axial_strain`` (dimensionless, rounded to 1e-6), ``n``, ``mean``,
+        ``sd``, ``ci_t_low``, ``ci_t_high``, ``ci_boot_low``, ``ci_boot_high`` (in the
+        quantity's unit: fractions for omega_i, A_i and strains). Sorted by sweep value
+        (in the members' order), source, method, quantity and strain; sd and CIs NaN
+        where n < 2.
     """
     ens = Path(ens_dir)
     keys = spec.sweep_keys
@@ -801,14 +903,24 @@ def member_states(run, method=None):
     nearest in axial strain to the state (the residual: the mean of the rows in its
     range).
 
+    Parameters
+    ----------
+    run : str or os.PathLike
+        The member's run directory (``history.csv``, ``indexes.csv``, ``loops/``).
+    method : str, optional
+        The loop method of the index rows; default ``image`` where the member has it,
+        else ``graph_junctions``.
+
     Returns
     -------
     dict
-        ``peak_q_over_sigma3``, ``peak_axial_strain``, ``eps_v_at_2pct``, ``eps_v_end``,
+        ``method`` (the one used), ``peak_q_over_sigma3``, ``peak_axial_strain``, ``eps_v_at_2pct``, ``eps_v_end``,
         ``eps_v_min``, ``eps_v_min_strain``, ``residual_q_over_sigma3``,
         ``<column>_<state>`` for omega_i, A_i, n_loops, coordination_number, and the mean
         loop order ``mean_sides_<state>`` / ``mean_junction_sides_<state>`` (the mean side
-        count of the exact loops of 3 sides or more, by particles / by junctions).
+        count of the exact loops of 3 sides or more, by particles / by junctions; NaN
+        where a snapshot's loop table is missing). Strains and omega_i / A_i are
+        fractions, not per cent; ``eps_v_at_2pct`` is NaN when the loading stops before 2 %.
     """
     from .report.summary import RESIDUAL_SHARE
 
@@ -887,7 +999,24 @@ def _summary(x):
 
 def sweep_state_table(states, spec):
     """The named states over the seeds, per sweep value: ``n, mean, sd, ci_low, ci_high``
-    of every numeric column of ``states.csv``."""
+    of every numeric column of ``states.csv``.
+
+    Parameters
+    ----------
+    states : pandas.DataFrame
+        One row per finished member (``states.csv``): ``member``, the swept keys,
+        ``seed``, ``method`` and the columns of :func:`member_states`.
+    spec : EnsembleSpec
+        Gives the swept keys to group by (none: one group of all members).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per sweep value and quantity: the swept keys, ``quantity`` (the column),
+        ``n`` (finite values), ``mean``, ``sd`` and the t 95 % CI ``ci_low``, ``ci_high``
+        of the mean (NaN values left out; sd and CI NaN where n < 2), in the column's
+        unit.
+    """
     keys = spec.sweep_keys
     cols = [c for c in states.columns if c not in ("member", "method", "seed", *keys)
             and pd.api.types.is_numeric_dtype(states[c])]
@@ -961,8 +1090,8 @@ def statistics_across(long, spec, method=None):
     scores with a cluster-robust covariance by member (statsmodels ``cov_type="cluster"``):
     the rows of one member are not independent samples, so the standard errors allow any
     correlation within a member and none between members. Each member's rotated loadings
-    are matched to the pooled ones (order by the assignment of largest summed |Tucker
-    congruence|, sign by the congruence's sign) before the congruence and the
+    are matched to the pooled ones (order by the assignment of largest summed absolute
+    Tucker congruence, sign by the congruence's sign) before the congruence and the
     coefficients are compared.
 
     Parameters
@@ -1107,10 +1236,19 @@ def _rate(e, n, a, b):
 def member_claims(run, method=None):
     """The effect of every claim of :data:`CLAIMS` in one member, and whether it holds.
 
+    Parameters
+    ----------
+    run : str or os.PathLike
+        The member's run directory.
+    method : str, optional
+        The loop method of the index rows (as :func:`member_states`).
+
     Returns
     -------
     dict
-        ``key -> (effect, holds)``; NaN and False where the member's records cannot say.
+        ``key -> (effect, holds)``: effect a float in the claim's unit of :data:`CLAIMS`
+        (points, % strain, % per % strain, or a Pearson r), holds a bool; NaN and False
+        where the member's records cannot say.
     """
     run = Path(run)
     st = member_states(run, method)
@@ -1158,11 +1296,22 @@ def member_claims(run, method=None):
 def claim_table(ens_dir, spec, members, status):
     """The claims over the members, per sweep value.
 
+    Parameters
+    ----------
+    ens_dir : str or os.PathLike
+        The ensemble folder.
+    spec : EnsembleSpec
+    members : sequence of Member
+        From :func:`members_of`.
+    status : dict
+        Member name to its record of ``ensemble.json``; only ``"finished"`` members count.
+
     Returns
     -------
     summary : pandas.DataFrame
-        Per sweep value and claim: ``statement``, ``n``, ``fraction_holds``, the effect's
-        ``mean``, ``sd`` and t 95 % CI over the members.
+        Per sweep value and claim: the swept keys, ``claim``, ``statement``, ``effect``
+        (what is measured), ``unit``, ``n``, ``fraction_holds``, and the effect's
+        ``mean``, ``sd`` and t 95 % CI ``ci_low``, ``ci_high`` over the members.
     per_member : pandas.DataFrame
         ``member``, swept values, seed, claim, effect, holds.
     """

@@ -487,6 +487,11 @@ def check_snapshots(run_dir):
     hand) has nothing to check against. Unreadable snapshots are left to the reader
     that names them.
 
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The run directory.
+
     Raises
     ------
     InputError
@@ -754,7 +759,14 @@ class OutputFolder:
         return False
 
     def owned(self):
-        """``{relative path: command}`` of the files mesoloop wrote here."""
+        """``{relative path: command}`` of the files mesoloop wrote here.
+
+        Returns
+        -------
+        dict of str to str
+            Posix paths relative to the folder, to the name of the command that wrote
+            each, as recorded in ``OWNED``; empty when it is missing or unreadable.
+        """
         import json
 
         path = self.folder / OWNED
@@ -788,7 +800,18 @@ class OutputFolder:
 
     def check(self, names):
         """What :meth:`claim` refuses, without recording anything (for a check before the
-        work)."""
+        work).
+
+        Parameters
+        ----------
+        names : iterable of str
+            Paths relative to the folder (or paths under it).
+
+        Raises
+        ------
+        InputError
+            A named file exists and was not written here by this command.
+        """
         owned = self.owned()
         for name in self._relative(names):
             target = self.folder / name
@@ -813,7 +836,19 @@ class OutputFolder:
         return list(dict.fromkeys(out))
 
     def release(self, names):
-        """Remove files of ours that this command's results no longer include."""
+        """Remove files of ours that this command's results no longer include.
+
+        Parameters
+        ----------
+        names : iterable of str
+            Paths relative to the folder (or paths under it); only those recorded as
+            written by this command are removed, and dropped from ``OWNED``.
+
+        Returns
+        -------
+        list of str
+            The relative paths removed.
+        """
         owned = self.owned()
         gone = [n for n in self._relative(names) if owned.get(n) == self.command]
         for name in gone:
@@ -824,7 +859,13 @@ class OutputFolder:
         return gone
 
     def mine(self):
-        """The files this command recorded here (relative paths)."""
+        """The files this command recorded here (relative paths).
+
+        Returns
+        -------
+        list of str
+            Posix paths relative to the folder, in the order of ``OWNED``.
+        """
         return [n for n, who in self.owned().items() if who == self.command]
 
     def _write(self, owned):

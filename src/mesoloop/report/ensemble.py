@@ -50,7 +50,27 @@ def _band(ax, sub, factor, colour, label):
 
 def band_figure(bands, keys, panels, method, title):
     """Mean curves with their 95 % CI (t) bands against axial strain, one line per sweep
-    value, one axis per ``(source, quantity, label, factor)`` of ``panels``."""
+    value, one axis per ``(source, quantity, label, factor)`` of ``panels``.
+
+    Parameters
+    ----------
+    bands : pandas.DataFrame
+        ``bands.csv`` (:func:`mesoloop.ensemble.band_table`).
+    keys : sequence of str
+        The swept keys; one curve per combination of their values (none: one curve).
+    panels : sequence of (str, str, str, float)
+        ``(source, quantity, label, factor)`` per axis: the rows of ``bands`` drawn, the
+        y label, and the factor the values are multiplied by (100 for per cent).
+    method : str
+        The loop method of the ``indexes`` rows drawn (history rows have none).
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Up to two axes a row; x in per cent axial strain.
+    """
     n = len(panels)
     cols = min(n, 2)
     rows = math.ceil(n / cols)
@@ -81,7 +101,21 @@ def _index_panels(kind):
 def sweep_figure(sweep_states, key, quantities):
     """Named-state quantities against one swept parameter, mean with 95 % CI (t) bars.
 
-    ``quantities`` is a sequence of ``(column of states.csv, label, factor)``.
+    Parameters
+    ----------
+    sweep_states : pandas.DataFrame
+        ``sweep_states.csv`` (:func:`mesoloop.ensemble.sweep_state_table`).
+    key : str
+        The swept key on the x axis (numeric values at their value, others evenly spaced
+        in the order they appear).
+    quantities : sequence of (str, str, float)
+        ``(column of states.csv, label, factor)`` per axis; the mean and CI are
+        multiplied by ``factor`` (100 for per cent).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Up to three axes a row.
     """
     n = len(quantities)
     cols = min(n, 3)
