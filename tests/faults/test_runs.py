@@ -156,15 +156,14 @@ def test_resume_refuses_an_edited_config(medium, tmp_path):
     assert res.returncode == 0, res.stderr
 
 
-def test_sigkill_anywhere_then_resume_gives_the_same_bytes(medium, tmp_path):
-    cfg, ref = medium
-    run = tmp_path / "run"
-    rng = np.random.default_rng(7)
+def _killed_and_resumed(cfg, run, rng, scale):
+    """``simulate`` killed (SIGKILL) up to three times at random moments after its first
+    checkpoint, resumed after each; the number of kills that landed while it ran."""
     proc = _start("simulate", "--config", cfg, "--no-progress", "-o", run)
     _wait_for(run / rundir.CHECKPOINT, proc)
     kills = 0
     for _ in range(3):
-        time.sleep(rng.uniform(0.1, 1.5))
+        time.sleep(scale * rng.uniform(0.1, 1.5))
         if proc.poll() is None:
             proc.kill()
             kills += 1
@@ -174,6 +173,20 @@ def test_sigkill_anywhere_then_resume_gives_the_same_bytes(medium, tmp_path):
         proc = _start("simulate", "--resume", run, "--no-progress")
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
+    return kills
+
+
+def test_sigkill_anywhere_then_resume_gives_the_same_bytes(medium, tmp_path):
+    cfg, ref = medium
+    rng = np.random.default_rng(7)
+    # the run lasts about a second after its first checkpoint on a free machine (FIRE's
+    # short isotropic stage), so a kill may come after its end; then the whole test is
+    # done again in a new folder, the waits halved, until a kill lands in the run
+    for attempt in range(5):
+        run = tmp_path / f"run{attempt}"
+        kills = _killed_and_resumed(cfg, run, rng, scale=0.5 ** attempt)
+        if kills:
+            break
     assert kills >= 1
     assert not list(run.rglob(f"*{_part()}"))
     _same_run(run, ref)
