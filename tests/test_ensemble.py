@@ -237,33 +237,20 @@ def test_sigkill_in_the_second_member_then_carry_on(ens, tmp_path):
 
 
 def test_report_in_chromium(ens, tmp_path):
-    from .report.browser import Browser, find_chromium
+    from .report.browser import (Browser, assert_whole_page, downloads, embedded_images,
+                                 find_chromium)
 
     if find_chromium() is None:
         pytest.skip("no Chromium on this machine (.ci/run installs Debian's chromium)")
     with Browser(width=1280, height=1000) as browser:
         browser.open((ens / "report.html").resolve().as_uri())
-        images = browser.evaluate(
-            "Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth, "
-            "i.src.slice(0, 21)])")
-        assert {"ens_macro", "ens_omega", "ens_area"} <= {alt for alt, *_ in images}
-        for alt, complete, width, src in images:
-            assert complete and width > 0, f"{alt} did not decode"
-            assert src == "data:image/png;base64", f"{alt} is not embedded"
-        csvs = browser.evaluate(
-            "Promise.all(Array.from(document.querySelectorAll('a[download]')).map(a => "
-            "fetch(a.href).then(r => r.text()).then(t => [a.download, t.split('\\n')[0]])))")
-        names = [c[0] for c in csvs]
+        assert {"ens_macro", "ens_omega", "ens_area"} <= set(embedded_images(browser))
+        names = [c[0] for c in downloads(browser)]
         for name in ("members.csv", "claims.csv", "congruence.csv", "coefficients.csv"):
             assert name in names, names
         members = browser.evaluate("document.querySelector('table').innerText")
         for name in (*GOOD, *BAD):
             assert name in members
-        outside = browser.evaluate(
-            "performance.getEntriesByType('resource').map(e => e.name)"
-            ".filter(n => !n.startsWith('data:'))")
-        assert outside == []
-        errors = [m for m in browser.console if m["level"] in ("error", "assert")]
-        assert errors == [], errors
+        assert_whole_page(browser)
         shot = browser.screenshot(tmp_path / "ensemble.png")
         assert shot.stat().st_size > 50_000

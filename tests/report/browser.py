@@ -199,3 +199,34 @@ class Browser:
         with open(path, "wb") as fh:
             fh.write(base64.b64decode(data))
         return path
+
+
+def embedded_images(browser):
+    """The ``alt`` names of the open page's images, each checked decoded and embedded in the
+    page as a PNG ``data:`` URL."""
+    images = browser.evaluate(
+        "Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth, "
+        "i.src.slice(0, 21)])")
+    for alt, complete, width, src in images:
+        assert complete and width > 0, f"{alt} did not decode"
+        assert src == "data:image/png;base64", f"{alt} is not embedded"
+    return [alt for alt, *_ in images]
+
+
+def downloads(browser):
+    """``[name, header line, number of lines]`` of every ``a[download]`` of the open page,
+    each fetched from the page itself."""
+    return browser.evaluate(
+        "Promise.all(Array.from(document.querySelectorAll('a[download]')).map(a => "
+        "fetch(a.href).then(r => r.text()).then(t => [a.download, t.split('\\n')[0], "
+        "t.trim().split('\\n').length])))")
+
+
+def assert_whole_page(browser):
+    """Nothing outside the open page was asked for, and its console holds no error."""
+    outside = browser.evaluate(
+        "performance.getEntriesByType('resource').map(e => e.name)"
+        ".filter(n => !n.startsWith('data:'))")
+    assert outside == []
+    errors = [m for m in browser.console if m["level"] in ("error", "assert")]
+    assert errors == [], errors

@@ -9,7 +9,7 @@ import pytest
 
 from mesoloop import rundir
 
-from .browser import Browser, find_chromium
+from .browser import Browser, assert_whole_page, downloads, embedded_images, find_chromium
 
 #: Where the screenshot and the PDF are also copied, when set (e.g. to refresh docs/).
 KEEP = os.environ.get("MESOLOOP_BROWSER_OUT")
@@ -26,10 +26,7 @@ def browser():
 def test_report_in_chromium(small_run, browser, tmp_path):
     page = small_run / rundir.REPORT
     browser.open(page.resolve().as_uri())
-    images = browser.evaluate(
-        "Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth, "
-        "i.src.slice(0, 21)])")
-    names = [alt for alt, *_ in images]
+    names = embedded_images(browser)
     # Figure 11 for the first, the peak and the last snapshot, the image check, the field's
     # curves, and the paper's figures
     assert sum(n.startswith("fig11_") for n in names) >= 2
@@ -37,26 +34,15 @@ def test_report_in_chromium(small_run, browser, tmp_path):
                  "quasi_static"):
         assert name in names, names
     assert any(n.startswith("image_") for n in names)
-    for alt, complete, width, src in images:
-        assert complete and width > 0, f"{alt} did not decode"
-        assert src == "data:image/png;base64", f"{alt} is not embedded"
     # every table has its CSV, and each one downloads from the page itself
-    csvs = browser.evaluate(
-        "Promise.all(Array.from(document.querySelectorAll('a[download]')).map(a => "
-        "fetch(a.href).then(r => r.text()).then(t => [a.download, t.split('\\n')[0], "
-        "t.trim().split('\\n').length])))")
+    csvs = downloads(browser)
     tables = browser.evaluate("document.querySelectorAll('table').length")
     assert len(csvs) == tables and tables >= 10
     for name, head, lines in csvs:
         assert name.endswith(".csv") and "," in head and lines >= 2, name
     assert "table2_indexes.csv" in [c[0] for c in csvs]
     # nothing outside the page is asked for: it is the whole report
-    outside = browser.evaluate(
-        "performance.getEntriesByType('resource').map(e => e.name)"
-        ".filter(n => !n.startsWith('data:'))")
-    assert outside == []
-    errors = [m for m in browser.console if m["level"] in ("error", "assert")]
-    assert errors == [], errors
+    assert_whole_page(browser)
     shot = browser.screenshot(tmp_path / "report.png")
     assert shot.stat().st_size > 50_000
     with open(shot, "rb") as fh:
