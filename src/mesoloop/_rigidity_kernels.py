@@ -31,6 +31,17 @@ def _free_slot(out, v, k):
 
 
 @njit(cache=True)
+def _cover(out, u, v, e, k):
+    """Edge ``e`` takes a free pebble of ``u`` (of ``v`` where ``u`` has none left), so it
+    points away from that vertex; the gathering before ensures one of them has one."""
+    s = _free_slot(out, u, k)
+    if s < 0:
+        out[v, _free_slot(out, v, k)] = e
+    else:
+        out[u, s] = e
+
+
+@njit(cache=True)
 def _n_free(out, v, k):
     c = 0
     for s in range(k):
@@ -211,12 +222,7 @@ def pebble_game(n, k, l, eu, ev, play):
         have = _gather(u, v, l + 1, out, k, eu, ev, parent, seen, gen, pv, ps, stack, ptr,
                        visited, nvis)
         if have >= l + 1:
-            s = _free_slot(out, u, k)
-            if s < 0:
-                s = _free_slot(out, v, k)
-                out[v, s] = e
-            else:
-                out[u, s] = e
+            _cover(out, u, v, e, k)
             independent[e] = True
             continue
         # Rejected: the reach of {u, v} (both failed searches; a vertex that covers no
@@ -592,12 +598,7 @@ def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
         have = _gather(u, v, l + 1, out, l, eu, ev, parent, seen, gen, pv, ps, stack, ptr,
                        visited, nvis)
         if have >= l + 1:
-            s = _free_slot(out, u, l)
-            if s < 0:
-                s = _free_slot(out, v, l)
-                out[v, s] = e
-            else:
-                out[u, s] = e
+            _cover(out, u, v, e, l)
             independent[e] = True
             continue
         stamp += 1
