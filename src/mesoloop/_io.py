@@ -52,10 +52,7 @@ def _mkdir(folder):
     except PermissionError:
         raise InputError("cannot create the folder: permission denied", folder) from None
     except OSError as exc:
-        err = write_error(folder, exc)
-        if err is None:
-            raise
-        raise err from None
+        _raise_write_error(folder, exc)
 
 
 def _fsync_dir(folder):
@@ -85,6 +82,15 @@ def write_error(path, exc):
     return WriteError(path, reason)
 
 
+def _raise_write_error(path, exc):
+    """Raise :func:`write_error`'s error for ``exc`` from within its ``except`` block, or
+    ``exc`` itself (with its traceback) when it is not a write's."""
+    err = write_error(path, exc)
+    if err is None:
+        raise exc
+    raise err from None
+
+
 @contextlib.contextmanager
 def atomic_path(path, durable=False):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
@@ -103,10 +109,7 @@ def atomic_path(path, durable=False):
                                    dir=path.parent)
         os.close(fd)
     except OSError as exc:
-        err = write_error(path, exc)
-        if err is None:
-            raise
-        raise err from None
+        _raise_write_error(path, exc)
     tmp = Path(tmp)
     try:
         yield tmp
@@ -120,10 +123,7 @@ def atomic_path(path, durable=False):
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-        err = write_error(path, exc)
-        if err is None:
-            raise
-        raise err from None
+        _raise_write_error(path, exc)
 
 
 def write_bytes(path, data, durable=False):
@@ -173,8 +173,6 @@ def read_npz(path, what="npz file"):
                     else "it does not begin as a zip archive does")
                 raise InputError(f"is not a {what} (an .npz file): {what_is}", path)
             data = np.load(fh, allow_pickle=False)
-            if not isinstance(data, np.lib.npyio.NpzFile):
-                raise ValueError("it holds a single array, not an npz archive")
             with data:
                 return {k: data[k] for k in data.files}
     except InputError:
