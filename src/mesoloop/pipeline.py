@@ -347,8 +347,9 @@ def analyse_run(run_dir, *, analysis=None, images=None, px_per_diameter=None,
     with rundir.RunLock(run, "analyse"):
         t_start = time.perf_counter()
         rundir.clean_parts(run)
-        paths = list_snapshots(run)
-        rundir.check_snapshots(run)
+        index = rundir.read_snapshot_index(run)  # read once for both
+        paths = list_snapshots(run, index=index)
+        rundir.check_snapshots(run, index=index)
         work = _Work(run, paths, params, {}, {})
         for p in paths:
             rows = _cached_rows(run, p, params)

@@ -477,7 +477,7 @@ def _snapshot_facts(path):
         return None
 
 
-def check_snapshots(run_dir):
+def check_snapshots(run_dir, *, index=None):
     """Refuse a run whose snapshots are not those its ``snapshots/index.csv`` lists.
 
     Each listed snapshot's step, time and strains must be those of its row of the index,
@@ -491,6 +491,9 @@ def check_snapshots(run_dir):
     ----------
     run_dir : str or os.PathLike
         The run directory.
+    index : pandas.DataFrame, optional
+        ``snapshots/index.csv`` as :func:`read_snapshot_index` gives it, where the caller
+        has read it already (read here when None).
 
     Raises
     ------
@@ -500,7 +503,7 @@ def check_snapshots(run_dir):
     import pandas as pd
 
     run = Path(run_dir)
-    frame = read_snapshot_index(run)
+    frame = read_snapshot_index(run) if index is None else index
     if frame is None or not len(frame):
         return
     expected_n = None
@@ -543,7 +546,7 @@ def check_snapshots(run_dir):
                          "restore the run's own snapshot (or rerun the simulation)", path)
 
 
-def list_snapshots(run_dir, *, empty_ok=False):
+def list_snapshots(run_dir, *, empty_ok=False, index=None):
     """The snapshot files of a run, in order.
 
     ``snapshots/index.csv`` is the list where the run has one (see
@@ -555,6 +558,9 @@ def list_snapshots(run_dir, *, empty_ok=False):
     run_dir : path
     empty_ok : bool
         Whether a run without snapshots gives an empty list (default: an error).
+    index : pandas.DataFrame, optional
+        ``snapshots/index.csv`` as :func:`read_snapshot_index` gives it, where the caller
+        has read it already (read here when None).
 
     Returns
     -------
@@ -562,7 +568,7 @@ def list_snapshots(run_dir, *, empty_ok=False):
     """
     run = Path(run_dir)
     folder = run / SNAPSHOTS_DIR
-    frame = read_snapshot_index(run)
+    frame = read_snapshot_index(run) if index is None else index
     if frame is not None:
         return [folder / str(name) for name in frame["file"]]
     paths = sorted(folder.glob("*.npz"))
@@ -644,10 +650,7 @@ class RunLock:
                 f"mesoloop {self.command}, pid {os.getpid()}\n".encode())
         except OSError as exc:
             lock.release()
-            err = _io.write_error(self.run_dir / LOCK_OWNER, exc)
-            if err is None:
-                raise
-            raise err from None
+            _io._raise_write_error(self.run_dir / LOCK_OWNER, exc)
         _HELD[key] = [lock, 1]
         return self
 
@@ -676,8 +679,7 @@ class RunLock:
 
 
 def _is_run(folder):
-    return any((folder / name).exists() for name in (CONFIG, CHECKPOINT_DIR, INDEXES,
-                                                     SNAPSHOTS_DIR))
+    return _holds_run(folder) or (folder / INDEXES).exists()
 
 
 def _holds_run(folder):
@@ -792,8 +794,8 @@ class OutputFolder:
             naming it); nothing is written.
         """
         names = self._relative(names)
-        self.check(names)
         owned = self.owned()
+        self._refuse_others(names, owned)
         new = {**owned, **{n: self.command for n in names}}
         if new != owned:
             self._write(new)
@@ -812,8 +814,12 @@ class OutputFolder:
         InputError
             A named file exists and was not written here by this command.
         """
-        owned = self.owned()
-        for name in self._relative(names):
+        self._refuse_others(self._relative(names), self.owned())
+
+    def _refuse_others(self, names, owned):
+        """Raise for the first of ``names`` (relative) that exists and is not this
+        command's in ``owned``."""
+        for name in names:
             target = self.folder / name
             if not (target.exists() or target.is_symlink()):
                 continue
