@@ -682,12 +682,6 @@ def _dict(config):
 # aggregation
 # ---------------------------------------------------------------------------------------
 
-def _member_method(table):
-    """The statistics' method of a member (as run_statistics picks it)."""
-    present = set(table["method"])
-    return rundir.IMAGE if rundir.IMAGE in present else rundir.GRAPH_JUNCTIONS
-
-
 def ensemble_indexes(ens_dir, spec, members, status=None):
     """Every finished member's ``indexes.csv`` in one long table.
 
@@ -927,7 +921,7 @@ def member_states(run, method=None):
     run = Path(run)
     h = _history(run)
     t = pd.read_csv(run / rundir.INDEXES, dtype={"snapshot": str})
-    method = method or _member_method(t)
+    method = method or rundir.default_method(t["method"])
     s = t[t["method"] == method].sort_values("axial_strain", kind="stable")
     e = h["axial_strain"].to_numpy(float)
     r = h["q_over_sigma3"].to_numpy(float)
@@ -1115,7 +1109,8 @@ def statistics_across(long, spec, method=None):
     from .stats import analyse_table
 
     ana = spec.configs()[1]
-    method = method or (ana.method if ana.method != "auto" else _member_method(long))
+    method = method or (ana.method if ana.method != "auto"
+                        else rundir.default_method(long["method"]))
     kw = dict(n_components=ana.n_components, strain_scale=100.0 if ana.strain_percent
               else 1.0, max_iter=ana.varimax_max_iter, tol=ana.varimax_tol)
     rows = _hardening(long[long["method"] == method], ana.max_axial_strain)

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from .. import rundir
 from .._io import write_bytes
 from ..errors import InputError
-from .html import _CSS, _Page
+from .html import _Page, _page_html
 
 __all__ = ["write_ensemble_report", "band_figure", "sweep_figure"]
 
@@ -285,14 +285,6 @@ def write_ensemble_report(ens_dir):
             page.add("<p class=note>Members whose own statistics failed: " + "; ".join(
                 f"{html.escape(k)}: {html.escape(v)}" for k, v in
                 st["members_failed"].items()) + "</p>")
-    from .. import __version__
-
-    nav = "".join(f"<a href='#{k}'>{html.escape(t)}</a>" for k, t in page.sections)
-    title = f"mesoloop ensemble: {html.escape(ens.name)}"
-    page_html = (f"<!doctype html><html lang=en><head><meta charset='utf-8'>"
-                 f"<meta name=viewport content='width=device-width, initial-scale=1'>"
-                 f"<title>{title}</title><style>{_CSS}</style></head><body>"
-                 f"<h1>{title}</h1><nav>{nav}</nav>{''.join(page.parts)}"
-                 f"<p class=note>mesoloop {__version__}</p></body></html>\n")
+    page_html = _page_html(page, f"mesoloop ensemble: {ens.name}")
     write_bytes(ens / rundir.REPORT, page_html.encode())
     return ens / rundir.REPORT

@@ -719,7 +719,7 @@ def write_report(run_dir, *, method=None, partial=False):
         _indexes_section(page, sel, macro, indexes, method)
         beside_the_loops(page, run, sel, history, page.table)
     _statistics_sections(page, pca, reg)
-    page_html = _page_html(page, run)
+    page_html = _page_html(page, f"mesoloop report: {run.name}")
     write_bytes(run / rundir.REPORT, page_html.encode())
     return run / rundir.REPORT
 
@@ -789,15 +789,17 @@ def _statistics_sections(page, pca, reg):
                     "Figure 18: actual against calculated values.")
 
 
-def _page_html(page, run):
-    """The whole page: its sections with a navigation bar, the style, the version."""
+def _page_html(page, title):
+    """The whole page: its sections with a navigation bar, the style, the version, under
+    ``title`` (text, escaped here)."""
     from .. import __version__
 
     nav = "".join(f"<a href='#{k}'>{html.escape(t)}</a>" for k, t in page.sections)
+    title = html.escape(title)
     return (f"<!doctype html><html lang=en><head><meta charset='utf-8'>"
             f"<meta name=viewport content='width=device-width, initial-scale=1'>"
-            f"<title>mesoloop report: {html.escape(run.name)}</title>"
+            f"<title>{title}</title>"
             f"<style>{_CSS}</style></head><body>"
-            f"<h1>mesoloop report: {html.escape(run.name)}</h1><nav>{nav}</nav>"
+            f"<h1>{title}</h1><nav>{nav}</nav>"
             f"{''.join(page.parts)}"
             f"<p class=note>mesoloop {__version__}</p></body></html>\n")
