@@ -117,12 +117,6 @@ def _to_channels(img, source):
     return np.asarray(img.convert("RGB")), 255
 
 
-def _otsu_split(values, maxval):
-    from .segment import otsu_threshold
-
-    return otsu_threshold(values, nbins=maxval + 1)
-
-
 def polarity_samples(luma, target=1024 * 1024):
     """Two reductions of ``luma`` covering the whole image, of at most ``target`` pixels.
 
