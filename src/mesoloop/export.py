@@ -201,8 +201,9 @@ def _loops_vtp(net):
                       ("area", loops.area)])
 
 
-def _vtp_pair(path):
-    net = read_snapshot(path)  # with its periodic cell, where it has one
+def _vtp_pair(net):
+    """The network's and its loops' .vtp documents, of a network read by
+    :func:`read_snapshot` (with its periodic cell, where it has one)."""
     return _network_vtp(net), _loops_vtp(net)
 
 
@@ -251,7 +252,7 @@ def export_snapshot(snapshot, out, fmt=None, claim=None):
     if fmt not in ("dump", "vtk", "vtp"):
         raise InputError(f"format must be 'dump', 'vtk' or 'vtp', got {fmt!r}", "fmt=")
     if fmt == "vtp":
-        network, loops = _vtp_pair(snapshot)  # both first: bad input writes nothing
+        network, loops = _vtp_pair(read_snapshot(snapshot))  # both first: bad input writes nothing
         if claim is not None:
             claim([out.absolute(), _loops_name(out).absolute()])
         _io.write_bytes(out, network.encode())
@@ -311,10 +312,10 @@ def export_series(snapshots, out, claim=None):
     folder = out.with_name(f"{out.stem}_vtp")
     docs, entries = [], []
     for k, path in enumerate(paths):
-        a = read_snapshot_arrays(path)
-        when = float(a["time"]) if "time" in a else float(a["step"]) if "step" in a \
-            else float(k)
-        network, loops = _vtp_pair(path)
+        net = read_snapshot(path)  # read once: its scalars are in meta
+        when = float(net.meta["time"]) if "time" in net.meta else \
+            float(net.meta["step"]) if "step" in net.meta else float(k)
+        network, loops = _vtp_pair(net)
         docs.append((folder / f"{path.stem}.vtp", network))
         docs.append((folder / f"{path.stem}_loops.vtp", loops))
         for part, name in ((0, f"{path.stem}.vtp"), (1, f"{path.stem}_loops.vtp")):
