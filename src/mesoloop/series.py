@@ -223,7 +223,7 @@ def analyse_series(fmt, inputs, out, macro=None, jobs=None, dask=None, images=No
     nets = []
     bar = progress_bar(total=len(frames), desc="frames", unit="frame", enabled=progress)
     try:
-        for _, net in iter_frames(fmt, inputs, **options):
+        for _, net in iter_frames(fmt, inputs, frames=frames, **options):
             nets.append(net)
             bar.update(1)
     finally:

@@ -422,7 +422,7 @@ def read_frame(fmt, inputs, frame=-1, step=None, **options):
     return _read(form, fr, options)
 
 
-def iter_frames(fmt, inputs, **options):
+def iter_frames(fmt, inputs, *, frames=None, **options):
     """Every frame of the inputs, in order, listing them once.
 
     Parameters
@@ -431,6 +431,9 @@ def iter_frames(fmt, inputs, **options):
         A format of :data:`FORMATS`.
     inputs : sequence of path or glob pattern
         The format's inputs (:func:`read_frame`).
+    frames : sequence of Frame, optional
+        The frames as :func:`list_frames` gave them for these inputs and options, where
+        the caller has listed them already (listed here when None).
     **options
         The format's reader options (:func:`read_frame`).
 
@@ -443,7 +446,7 @@ def iter_frames(fmt, inputs, **options):
     form = _format(fmt)
     inputs = _inputs(form, inputs)
     options = _options(form, options)
-    for fr in form.frames(inputs, options):
+    for fr in form.frames(inputs, options) if frames is None else frames:
         yield fr, _read(form, fr, options)
 
 
