@@ -81,3 +81,16 @@ def test_unreachable_scheduler_is_one_error(serial):
 
     with pytest.raises(InputError, match="cannot reach the dask scheduler"):
         analyse_run(serial, dask="tcp://127.0.0.1:9")
+
+
+def test_first_task_runs_here_before_the_workers():
+    # what lets the workers load the kernels that the first task compiled
+    import os
+
+    from mesoloop._parallel import map_tasks
+
+    pids = {}
+    map_tasks(os.getpid, [()] * 3, pids.__setitem__, jobs=2, first_here=True)
+    assert pids[0] == os.getpid()
+    assert os.getpid() not in (pids[1], pids[2])
+    assert sorted(pids) == [0, 1, 2]

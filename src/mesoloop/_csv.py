@@ -60,7 +60,7 @@ def _mantissa(v, p):
     """``v / 10**p`` rounded to an integer; truncated within 5e-10 of the largest double,
     where rounding up would print a number that reads back as infinity."""
     m = v / 10.0**p
-    r = np.int64(np.round(m))
+    r = np.int64(np.rint(m))  # np.round's rounding (half to even), cheaper to compile
     if p >= 298 and r * 10.0**p > 1.7976931348623157e308:
         return np.int64(np.floor(m))
     return r
@@ -131,6 +131,18 @@ def _put_float(out, pos, v, sig):
 
 
 @njit(cache=True)
+def _grown(out, pos, size):
+    """A buffer of ``size`` bytes holding ``out[:pos]``.
+
+    A loop, not a slice assignment: numba compiles the broadcasting checks of
+    ``grown[:pos] = out[:pos]`` and their messages for seconds."""
+    grown = np.empty(size, dtype=np.uint8)
+    for k in range(pos):
+        grown[k] = out[k]
+    return grown
+
+
+@njit(cache=True)
 def _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, nrows, width):
     """Write ``nrows`` rows; column ``c`` is described by ``kinds[c]``:
 
@@ -142,9 +154,7 @@ def _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, nrows, w
     ncol = len(kinds)
     for r in range(nrows):
         if len(out) - pos < width + 64:
-            grown = np.empty(2 * len(out) + width + 64, dtype=np.uint8)
-            grown[:pos] = out[:pos]
-            out = grown
+            out = _grown(out, pos, 2 * len(out) + width + 64)
         for c in range(ncol):
             if c > 0:
                 out[pos] = 44  # ','
@@ -169,9 +179,7 @@ def _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, nrows, w
                 b = id_off[r + 1]
                 need = pos + 21 * (b - a) + 64 + width
                 if need > len(out):
-                    grown = np.empty(2 * need, dtype=np.uint8)
-                    grown[:pos] = out[:pos]
-                    out = grown
+                    out = _grown(out, pos, 2 * need)
                 for q in range(a, b):
                     if q > a:
                         out[pos] = 32

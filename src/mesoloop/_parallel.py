@@ -7,6 +7,7 @@ order with their task's index, so that the caller can keep the input order in wh
 writes (the outputs are then the same bytes whatever the parallelism).
 """
 
+import importlib
 import os
 
 __all__ = ["default_jobs", "map_tasks"]
@@ -26,7 +27,7 @@ def default_jobs():
         return max(1, os.cpu_count() or 1)
 
 
-def map_tasks(func, tasks, collect, *, jobs=1, dask=None):
+def map_tasks(func, tasks, collect, *, jobs=1, dask=None, first_here=False):
     """Run ``func(*task)`` for every task and hand each result to ``collect(k, result)``.
 
     Parameters
@@ -43,6 +44,12 @@ def map_tasks(func, tasks, collect, *, jobs=1, dask=None):
     dask : str or distributed.Client, optional
         The address of a ``dask.distributed`` scheduler (or a client): the tasks are
         sent to its workers instead.
+    first_here : bool
+        With ``jobs`` > 1, run the first task in this process before the others go to
+        the workers (which start meanwhile). For tasks that run numba kernels: the first
+        call compiles them and writes numba's disk cache, which the workers then load;
+        started together on a fresh install, every worker would compile every kernel
+        (numba's cache takes no lock, so nothing stops them), each as slowly as one.
 
     Notes
     -----
@@ -61,8 +68,14 @@ def map_tasks(func, tasks, collect, *, jobs=1, dask=None):
     # spawn: a forked child of a process whose numba threads already ran (the simulation
     # before the analysis in 'mesoloop run') can hang; spawned workers start clean
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
-        futures = {pool.submit(func, *task): k for k, task in enumerate(tasks)}
+    first = 1 if first_here else 0
+    workers = min(jobs, len(tasks) - first)
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        if first:
+            for _ in range(workers):  # start the workers: they import while this runs
+                pool.submit(importlib.import_module, func.__module__)
+            collect(0, func(*tasks[0]))
+        futures = {pool.submit(func, *task): k for k, task in enumerate(tasks) if k >= first}
         try:
             for fut in cf.as_completed(futures):
                 collect(futures[fut], fut.result())

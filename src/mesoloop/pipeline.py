@@ -260,7 +260,7 @@ def _run_tasks(work, jobs, dask, progress):
 
     try:
         map_tasks(_analyse_task, [(str(work.run), str(p), work.params) for p in todo],
-                  collect, jobs=jobs, dask=dask)
+                  collect, jobs=jobs, dask=dask, first_here=True)
     finally:
         bar.close()
 

@@ -20,6 +20,9 @@ RUN = textwrap.dedent("""
     print(list(numba.config.THREADING_LAYER_PRIORITY),
           sorted(k for k in os.environ if k.startswith("NUMBA_THREADING")))
     exec(sys.argv[1])  # what the user does before the call
+    # a network this small runs the serial builds: the threaded ones, from any size
+    import mesoloop.network._kernels
+    mesoloop.network._kernels.PARALLEL_MIN = 0
     net = synthetic_network(4, 4, seed=1)
     assert len(find_loops(net).sides) > 0
     print(numba.threading_layer(), list(numba.config.THREADING_LAYER_PRIORITY))

@@ -24,11 +24,12 @@ Conventions shared by every kernel
 """
 
 import math
-import types
 from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
+
+from .._jit import twin as _twin
 
 BLOCK = 256
 PAIR_BLOCK = 1024
@@ -494,16 +495,6 @@ def _advance(lo, hi, pos, vel, omega, mass, inv_mass, inv_inertia, frc, alpha, g
         pos[i, 1] += vy * dt
 
 
-def _twin(func, suffix):
-    """A copy of ``func`` under another name: numba's disk cache is keyed by the function's
-    name, so two compilations of one function (threaded and serial) would share entries."""
-    twin = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix,
-                              func.__defaults__, func.__closure__)
-    twin.__qualname__ = func.__qualname__ + suffix
-    twin.__doc__ = func.__doc__
-    return twin
-
-
 pair_forces = njit(parallel=True, cache=True, error_model="numpy")(_pair_forces)
 pair_forces_serial = njit(cache=True, error_model="numpy")(_twin(_pair_forces, "_serial"))
 particle_pass = njit(parallel=True, cache=True, error_model="numpy")(_particle_pass)
@@ -608,7 +599,6 @@ def servo_velocities(coord, mode, target, isteps, vint, force, stiffness, thickn
         vel[w] = -u * (WALL_NX[w] + WALL_NY[w])
 
 
-@njit(cache=True, error_model="numpy")
 def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     """Advance up to ``max_steps`` steps; stop early on an event.
 
@@ -643,7 +633,15 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     more than ``wall_reach`` since the list was built (``disks.ref_pos``, ``walls.ref``):
     the lists of disk pairs and of disks near the walls (:func:`wall_candidates`) hold every
     contact until then.
+
+    Two compiled builds of one loop, threaded and serial: a run compiles only the one it
+    uses (a threaded kernel costs about three times its serial twin to compile).
     """
+    kernel = _run_steps_threads if parallel else _run_steps_serial
+    return kernel(disks, pairs, walls, prm, stop_height, max_steps)
+
+
+def _run_steps(disks, pairs, walls, prm, stop_height, max_steps):
     block_out = disks.block_out
     coord = walls.coord
     wall_vel = walls.vel
@@ -652,12 +650,8 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
     ref_walls = walls.ref
     dt = prm.dt
     for s in range(max_steps):
-        if parallel:
-            pair_forces(disks, pairs, prm)
-            particle_pass(disks, pairs, walls, prm)
-        else:
-            pair_forces_serial(disks, pairs, prm)
-            particle_pass_serial(disks, pairs, walls, prm)
+        pair_forces(disks, pairs, prm)
+        particle_pass(disks, pairs, walls, prm)
         _wall_sums(block_out, wall_force, wall_stiff)
         servo_velocities(coord, walls.mode, walls.target, walls.isteps, walls.vint,
                          wall_force, wall_stiff, prm.thickness, dt, prm.gain, prm.vmax, 1.0,
@@ -670,6 +664,12 @@ def run_steps(disks, pairs, walls, prm, stop_height, max_steps, parallel):
         if status != 0:
             return s + 1, status
     return max_steps, 0
+
+
+_run_steps_threads = njit(cache=True, error_model="numpy")(_twin(_run_steps, "_threads"))
+_run_steps_serial = njit(cache=True, error_model="numpy")(
+    _twin(_run_steps, "_serial", pair_forces=pair_forces_serial,
+          particle_pass=particle_pass_serial))
 
 
 # ------------------------------------------------------------------------------- FIRE
@@ -872,7 +872,6 @@ def _fire_move_walls(walls, fire, fw, reset, old_dt, alpha, mix_w, dt):
         coord[w] += wall_vel[w] * dt
 
 
-@njit(cache=True, error_model="numpy")
 def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
     """Up to ``max_steps`` steps of FIRE; stop early when the lists need a rebuild.
 
@@ -907,8 +906,13 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
     walls taken apart (a wall's force is that of a whole side of contacts: in one norm with
     the disks, the walls would steer the mixing of every disk), then a semi-implicit Euler
     step. The reductions go through the blocks in order: results are bitwise independent
-    of the threads.
+    of the threads. Compiled twice, threaded and serial, as :func:`run_steps`.
     """
+    kernel = _fire_steps_threads if parallel else _fire_steps_serial
+    return kernel(disks, pairs, walls, prm, fire, fire_out, max_steps)
+
+
+def _fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps):
     block_out = disks.block_out
     coord = walls.coord
     wall_force = walls.force
@@ -917,12 +921,8 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
     for s in range(max_steps):
         old_dt = fire[FIRE_DT]
         step_prm = _with_dt(prm, old_dt)
-        if parallel:
-            pair_forces(disks, pairs, step_prm)
-            fire_gather(disks, pairs, walls, step_prm, fire_out)
-        else:
-            pair_forces_serial(disks, pairs, step_prm)
-            fire_gather_serial(disks, pairs, walls, step_prm, fire_out)
+        pair_forces(disks, pairs, step_prm)
+        fire_gather(disks, pairs, walls, step_prm, fire_out)
         _wall_sums(block_out, wall_force, wall_stiff)
         power, f2, v2, wf2, wv2 = _fire_power(fire_out, walls, prm.thickness, fw)
         reset = _fire_rule(fire, power, old_dt)
@@ -931,15 +931,18 @@ def fire_steps(disks, pairs, walls, prm, fire, fire_out, max_steps, parallel):
         mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
         mix_w = alpha * math.sqrt(wv2 / wf2) if wf2 > 0.0 else 0.0
         step_prm = _with_dt(prm, dt)
-        if parallel:
-            fire_advance(disks, coord, step_prm, reset, old_dt, alpha, mix)
-        else:
-            fire_advance_serial(disks, coord, step_prm, reset, old_dt, alpha, mix)
+        fire_advance(disks, coord, step_prm, reset, old_dt, alpha, mix)
         _fire_move_walls(walls, fire, fw, reset, old_dt, alpha, mix_w, dt)
         status = _step_status(block_out, coord, walls.ref, prm)
         if status != 0:
             return s + 1, status
     return max_steps, 0
+
+
+_fire_steps_threads = njit(cache=True, error_model="numpy")(_twin(_fire_steps, "_threads"))
+_fire_steps_serial = njit(cache=True, error_model="numpy")(
+    _twin(_fire_steps, "_serial", pair_forces=pair_forces_serial,
+          fire_gather=fire_gather_serial, fire_advance=fire_advance_serial))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1024,7 +1027,6 @@ _pair_pass = njit(parallel=True, cache=True, error_model="numpy")(_pair_pass_src
 _pair_pass_serial = njit(cache=True, error_model="numpy")(_twin(_pair_pass_src, "_serial"))
 
 
-@njit(cache=True, error_model="numpy")
 def build_pairs(pos, radius, x0, y0, cell, ncx, ncy, reach, parallel):
     """Half neighbour list: pairs i < j closer than R_i + R_j + reach, as CSR.
 
@@ -1035,26 +1037,31 @@ def build_pairs(pos, radius, x0, y0, cell, ncx, ncy, reach, parallel):
     nb_start : (N + 1,) int64
     nb_j : (M,) int64
     """
+    kernel = _build_pairs_threads if parallel else _build_pairs_serial
+    return kernel(pos, radius, x0, y0, cell, ncx, ncy, reach)
+
+
+def _build_pairs(pos, radius, x0, y0, cell, ncx, ncy, reach):
     n = pos.shape[0]
     cid, start, items = bin_particles(pos, x0, y0, cell, ncx, ncy)
     counts = np.zeros(n, np.int64)
     nb_start = np.zeros(n + 1, np.int64)
     dummy = np.zeros(0, np.int64)
-    if parallel:
-        _pair_pass(pos, radius, cid, start, items, ncx, ncy, reach, counts, nb_start, dummy,
-                   False)
-    else:
-        _pair_pass_serial(pos, radius, cid, start, items, ncx, ncy, reach, counts, nb_start,
-                          dummy, False)
+    # the count pass and the fill pass are one compiled function: a literal True or False
+    # here would make them two (numba compiles once per literal value)
+    fill = n < 0
+    _pair_pass(pos, radius, cid, start, items, ncx, ncy, reach, counts, nb_start, dummy, fill)
     for i in range(n):
         nb_start[i + 1] = nb_start[i] + counts[i]
     nb_j = np.empty(nb_start[n], np.int64)
-    if parallel:
-        _pair_pass(pos, radius, cid, start, items, ncx, ncy, reach, counts, nb_start, nb_j, True)
-    else:
-        _pair_pass_serial(pos, radius, cid, start, items, ncx, ncy, reach, counts, nb_start,
-                          nb_j, True)
+    _pair_pass(pos, radius, cid, start, items, ncx, ncy, reach, counts, nb_start, nb_j,
+               not fill)
     return nb_start, nb_j
+
+
+_build_pairs_threads = njit(cache=True, error_model="numpy")(_twin(_build_pairs, "_threads"))
+_build_pairs_serial = njit(cache=True, error_model="numpy")(
+    _twin(_build_pairs, "_serial", _pair_pass=_pair_pass_serial))
 
 
 def _carry_shear(old_start, old_j, old_shear, new_start, new_j, new_shear):

@@ -585,7 +585,7 @@ def process_images(items, out, *, truth=None, steps=False, compare=False,
     tasks = [(str(p), stem, str(out), truth, steps, compare, include_border, options)
              for p, stem in zip(paths, stems)]
     try:
-        map_tasks(_image_task, tasks, collect, jobs=jobs, dask=dask)
+        map_tasks(_image_task, tasks, collect, jobs=jobs, dask=dask, first_here=True)
     finally:
         bar.close()
         # also on an interruption: the table of the images done so far

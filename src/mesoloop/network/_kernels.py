@@ -14,7 +14,14 @@ own entries, so results do not depend on the thread count.
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
+
 __all__ = []  # private
+
+#: Below this many contacts the face kernels run their serial builds: threads gain nothing
+#: on small networks, and a threaded kernel costs about three times its serial twin to
+#: compile (the first call after an install pays it).
+PARALLEL_MIN = 50_000
 
 
 @njit(cache=True)
@@ -45,7 +52,10 @@ def prune(n, edges):
     goes particle by particle in O(N + M) overall.
     """
     start, nbr = csr_adjacency(n, edges)
-    deg = np.diff(start)
+    # a loop, not np.diff: numba compiles np.diff for seconds
+    deg = np.empty(n, dtype=np.int64)
+    for v in range(n):
+        deg[v] = start[v + 1] - start[v]
     removed = np.zeros(n, dtype=np.bool_)
     stack = np.empty(n, dtype=np.int64)
     top = 0
@@ -135,6 +145,9 @@ def next_half_edges(n, edges, branch):
     return nxt
 
 
+_next_half_edges_serial = njit(cache=True)(twin(next_half_edges.py_func, "_serial"))
+
+
 @njit(cache=True)
 def _label_faces(nxt):
     """Walk ``nxt`` once: half-edges of each face in walk order (CSR)."""
@@ -160,6 +173,52 @@ def _label_faces(nxt):
 
 
 @njit(cache=True)
+def sort_head(x, n):
+    """Sort ``x[:n]`` in place, ascending: insertion sort for a few items, heapsort beyond
+    (O(n log n) without recursion).
+
+    Written out rather than ``np.sort``: numba compiles its sort for seconds per dtype,
+    most of the first call of the loop finder, for arrays that are nearly always a
+    handful of items here. Callers pass ``n`` as an int64 variable: a literal would be a
+    specialisation of its own (numba compiles once per literal value).
+    """
+    if n <= 16:
+        for k in range(1, n):
+            v = x[k]
+            q = k - 1
+            while q >= 0 and x[q] > v:
+                x[q + 1] = x[q]
+                q -= 1
+            x[q + 1] = v
+        return
+    # heapsort: heapify, then move the largest to the end one by one
+    for root in range(n // 2 - 1, -1, -1):
+        _sift_down(x, root, n)
+    for end in range(n - 1, 0, -1):
+        v = x[0]
+        x[0] = x[end]
+        x[end] = v
+        _sift_down(x, np.int64(0), end)
+
+
+@njit(cache=True)
+def _sift_down(x, root, n):
+    """Restore the max-heap below ``root`` of the heap ``x[:n]``."""
+    while True:
+        child = 2 * root + 1
+        if child >= n:
+            return
+        if child + 1 < n and x[child + 1] > x[child]:
+            child += 1
+        if x[root] >= x[child]:
+            return
+        v = x[root]
+        x[root] = x[child]
+        x[child] = v
+        root = child
+
+
+@njit(cache=True)
 def _has_repeat(fvert, a, b):
     if b - a <= 32:
         for i in range(a, b):
@@ -167,14 +226,14 @@ def _has_repeat(fvert, a, b):
                 if fvert[i] == fvert[j]:
                     return True
         return False
-    srt = np.sort(fvert[a:b])
+    srt = fvert[a:b].copy()
+    sort_head(srt, np.int64(len(srt)))
     for i in range(1, len(srt)):
         if srt[i] == srt[i - 1]:
             return True
     return False
 
 
-@njit(cache=True, parallel=True)
 def trace_faces(n, edges, branch, positions):
     """Trace every face of the embedded graph by half-edge walking.
 
@@ -198,7 +257,14 @@ def trace_faces(n, edges, branch, positions):
     perim : float64 (F,)
     closure : float64 (F,) length of the summed branch vectors (0 for a contractible face)
     repeated : bool (F,)  the walk visits some vertex twice (pinch or bridge)
+
+    Threaded from :data:`PARALLEL_MIN` contacts on, serial below: the same numbers.
     """
+    kernel = _trace_faces_threads if len(edges) >= PARALLEL_MIN else _trace_faces_serial
+    return kernel(n, edges, branch, positions)
+
+
+def _trace_faces(n, edges, branch, positions):
     nxt = next_half_edges(n, edges, branch)
     fstart, fh = _label_faces(nxt)
     nf = len(fstart) - 1
@@ -245,6 +311,11 @@ def trace_faces(n, edges, branch, positions):
         closure[f] = np.sqrt(x * x + y * y)
         repeated[f] = _has_repeat(fvert, a, b)
     return fstart, fvert, fxy, area, perim, closure, repeated
+
+
+_trace_faces_threads = njit(cache=True, parallel=True)(twin(_trace_faces, "_threads"))
+_trace_faces_serial = njit(cache=True)(
+    twin(_trace_faces, "_serial", next_half_edges=_next_half_edges_serial))
 
 
 @njit(cache=True)
@@ -298,7 +369,6 @@ def _centroid(xy, a, b):
     return x0 + cx / (3.0 * a2), y0 + cy / (3.0 * a2), 0.5 * a2
 
 
-@njit(cache=True, parallel=True)
 def interior_points(fstart, fxy, faces, levels):
     """A point well inside each polygon in ``faces``.
 
@@ -307,7 +377,15 @@ def interior_points(fstart, fxy, faces, levels):
     candidates are the midpoints of the inside intervals of horizontal scan lines at
     ``levels`` heights, and the one farthest from the boundary wins; this works where the
     centroid falls outside or near an edge of a non-convex loop.
+
+    Threaded from :data:`PARALLEL_MIN` faces on, serial below: the same numbers.
     """
+    kernel = (_interior_points_threads if len(faces) >= PARALLEL_MIN
+              else _interior_points_serial)
+    return kernel(fstart, fxy, faces, levels)
+
+
+def _interior_points(fstart, fxy, faces, levels):
     out = np.empty((len(faces), 2), dtype=np.float64)
     for t in prange(len(faces)):
         f = faces[t]
@@ -353,9 +431,9 @@ def interior_points(fstart, fxy, faces, levels):
                     nx += 1
             if nx < 2:
                 continue
-            srt = np.sort(xs[:nx])
+            sort_head(xs, np.int64(nx))
             for s in range(0, nx - 1, 2):
-                mx = 0.5 * (srt[s] + srt[s + 1])
+                mx = 0.5 * (xs[s] + xs[s + 1])
                 d = _min_dist_to_edges(mx, yl, fxy, a, b)
                 if d > best:
                     best = d
@@ -364,6 +442,11 @@ def interior_points(fstart, fxy, faces, levels):
         out[t, 0] = bx
         out[t, 1] = by
     return out
+
+
+_interior_points_threads = njit(cache=True, parallel=True)(
+    twin(_interior_points, "_threads"))
+_interior_points_serial = njit(cache=True)(twin(_interior_points, "_serial"))
 
 
 @njit(cache=True)

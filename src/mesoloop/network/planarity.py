@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from .. import _threads
+from .._jit import twin
 
 __all__ = ["crossing_ids", "crossing_message", "crossings_of_faces", "find_crossings"]
 
@@ -226,7 +227,7 @@ def _count_short(start, nx, ny, xy, box, ends, edge, orig):
 
 # prange runs as range without parallel=True: the serial twin, for small inputs, where
 # starting the threads costs more than the work
-_count_short_serial = njit(cache=True)(_count_short.py_func)
+_count_short_serial = njit(cache=True)(twin(_count_short.py_func, "_serial"))
 
 
 @njit(cache=True)
@@ -259,7 +260,7 @@ def _gather(order, xy, box, ends, edge, orig):
     return gxy, gbox, gends, gedge, gorig
 
 
-_gather_serial = njit(cache=True)(_gather.py_func)
+_gather_serial = njit(cache=True)(twin(_gather.py_func, "_serial"))
 #: Below this many items the compiled loops run on one thread.
 _PARALLEL_MIN = 50_000
 
@@ -281,7 +282,11 @@ def _push(out, found, s1, s2, state):
     table when full; returns the table (grown or not)."""
     if found == len(out):
         grown = np.empty((2 * len(out), 3), dtype=np.int64)
-        grown[:found] = out
+        # a loop, not grown[:found] = out: numba's slice assignment compiles its
+        # broadcasting checks and their messages for seconds
+        for r in range(found):
+            for c in range(3):
+                grown[r, c] = out[r, c]
         out = grown
     out[found, 0] = s1
     out[found, 1] = s2
@@ -680,7 +685,7 @@ def _faces_ok(fstart, fvert, fxy, bounded, perim, pos_scale, positions, pts, idx
     return not bad.any()
 
 
-_faces_ok_serial = njit(cache=True)(_faces_ok.py_func)
+_faces_ok_serial = njit(cache=True)(twin(_faces_ok.py_func, "_serial"))
 
 
 @njit(cache=True)
