@@ -135,7 +135,9 @@ def _grown(out, pos, size):
     """A buffer of ``size`` bytes holding ``out[:pos]``.
 
     A loop, not a slice assignment: numba compiles the broadcasting checks of
-    ``grown[:pos] = out[:pos]`` and their messages for seconds."""
+    ``grown[:pos] = out[:pos]`` and their messages for seconds. Callers pass ``pos`` as
+    ``np.int64``: typing sees it first as the literal 0 it starts from, and numba would
+    compile a build for that literal too."""
     grown = np.empty(size, dtype=np.uint8)
     for k in range(pos):
         grown[k] = out[k]
@@ -154,7 +156,7 @@ def _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, nrows, w
     ncol = len(kinds)
     for r in range(nrows):
         if len(out) - pos < width + 64:
-            out = _grown(out, pos, 2 * len(out) + width + 64)
+            out = _grown(out, np.int64(pos), 2 * len(out) + width + 64)
         for c in range(ncol):
             if c > 0:
                 out[pos] = 44  # ','
@@ -179,7 +181,7 @@ def _format_rows(kinds, ints, floats, vocab, vocab_off, id_off, id_val, nrows, w
                 b = id_off[r + 1]
                 need = pos + 21 * (b - a) + 64 + width
                 if need > len(out):
-                    out = _grown(out, pos, 2 * need)
+                    out = _grown(out, np.int64(pos), 2 * need)
                 for q in range(a, b):
                     if q > a:
                         out[pos] = 32

@@ -151,6 +151,37 @@ def qy_corner_pixels(labels, d, out):
 
 
 @njit(cache=True)
+def _bisect_left(a, v):
+    """``np.searchsorted(a, v)`` for a sorted 1-D ``a``: the first index with a[i] >= v.
+
+    Written out: numba compiles its searchsorted (with the comparisons of every dtype it
+    might meet) for most of a second on the first call after an install."""
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def _bisect_right(a, v):
+    """``np.searchsorted(a, v, side="right")``: the first index with a[i] > v."""
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] <= v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
 def group_pixels(pix, w, mask, ids, stack):
     """8-connected components of the pixels ``pix`` (sorted flat indices) of ``mask``.
 
@@ -173,7 +204,7 @@ def group_pixels(pix, w, mask, ids, stack):
             p = stack[top]
             r = p // w
             c = p % w
-            j = np.searchsorted(pix, p)
+            j = _bisect_left(pix, p)
             ids[j] = ncomp
             for k in range(8):
                 rr = r + _D8R[k]
@@ -527,8 +558,9 @@ def sector_counts(labels, cx, cy, radius, nsamp, min_run, pair_c, pair_l, out):
         while j < m and pair_c[j] == k:
             j += 1
         for s in range(nsamp):
-            c = int(np.round(cx[k] + ox[s]))
-            r = int(np.round(cy[k] + oy[s]))
+            # np.rint: np.round's rounding (half to even), cheaper to compile
+            c = int(np.rint(cx[k] + ox[s]))
+            r = int(np.rint(cy[k] + oy[s]))
             if 0 <= r < h and 0 <= c < w:
                 seq[s] = labels[r, c]
             else:
@@ -793,7 +825,9 @@ def merge_close_points(x, y, radius, cell_key, order, ncols, parent):
     for i in range(n):
         parent[i] = i
     r2 = radius * radius
-    skeys = cell_key[order]
+    skeys = np.empty(n, dtype=cell_key.dtype)
+    for i in range(n):
+        skeys[i] = cell_key[order[i]]
     for i in range(n):
         ki = cell_key[i]
         cr = ki // ncols
@@ -803,8 +837,8 @@ def merge_close_points(x, y, radius, cell_key, order, ncols, parent):
                 continue
             lo_key = (cr + dr) * ncols + max(cc - 1, 0)
             hi_key = (cr + dr) * ncols + min(cc + 1, ncols - 1)
-            a = np.searchsorted(skeys, lo_key, side="left")
-            b = np.searchsorted(skeys, hi_key, side="right")
+            a = _bisect_left(skeys, lo_key)
+            b = _bisect_right(skeys, hi_key)
             for t in range(a, b):
                 j = order[t]
                 if j <= i:
