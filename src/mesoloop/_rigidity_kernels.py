@@ -463,8 +463,8 @@ def windings(n, cont_start, cont_order, contacts, branch, cell, shift):
             if ri == rj:
                 dx = oxi + bx - oxj
                 dy = oyi + by - oyj
-                b = np.round(dy / ly)
-                a = np.round((dx - b * shift) / lx)
+                b = np.rint(dy / ly)  # np.round's rounding, cheaper to compile
+                a = np.rint((dx - b * shift) / lx)
                 if b != 0:
                     wraps[c, 1] = True
                 if a != 0:
@@ -487,7 +487,10 @@ def windings(n, cont_start, cont_order, contacts, branch, cell, shift):
 @njit(cache=True)
 def _grown(a, size):
     b = np.empty(size, dtype=a.dtype)
-    b[:len(a)] = a
+    # a loop, not b[:len(a)] = a: numba compiles a slice assignment's broadcast checks
+    # and their messages for seconds on the first call after an install
+    for i in range(len(a)):
+        b[i] = a[i]
     return b
 
 
@@ -577,8 +580,9 @@ def pebble_game_bodies(n, k, l, eu0, ev0, adj_start, adj_other):
     cap_e = m + 4 * n + 16
     eu = np.empty(cap_e, dtype=np.int64)
     ev = np.empty(cap_e, dtype=np.int64)
-    eu[:m] = eu0
-    ev[:m] = ev0
+    for e in range(m):  # loops: see _grown
+        eu[e] = eu0[e]
+        ev[e] = ev0[e]
     ne = m
     pin_next = -np.ones(cap_e, dtype=np.int64)
     pin_head = -np.ones(n, dtype=np.int64)
