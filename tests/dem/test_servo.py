@@ -101,3 +101,40 @@ def test_both_engines_apply_the_law_to_one_state(make):
         np.testing.assert_allclose(e.wall_integral_velocity, INTEGRAL, rtol=1e-9)
     finally:
         e.close()
+
+
+@needs_lammps
+@pytest.mark.parametrize("every", [1, 3])
+def test_lammps_applies_the_law_in_its_run(every):
+    """The law inside LAMMPS's run (its variables and controllers, no Python in the loop)
+    against the law applied here to LAMMPS's own wall forces of the same step.
+
+    Each run() of ``every`` steps ends at an update: the velocities and integral parts LAMMPS
+    took there must be those of servo_velocities from the integral parts of the update
+    before, the forces and walls of that step (to rounding: the controllers add changes); in
+    between a wall moves by its velocity times dt each step, bitwise. The bottom wall touches
+    nothing and goes in at the cap; the top one is capped.
+    """
+    from mesoloop.dem.lammps import LammpsEngine
+
+    e = LammpsEngine(POSITION, np.full(3, R), WALLS, servo_every=every, **OPTIONS)
+    try:
+        e.set_walls(["servo"] * 4, TARGETS, ISTEPS)
+        for _ in range(5):
+            vint = e.wall_integral_velocity.copy()
+            disp, vel0 = e.wall_disp.copy(), e.wall_velocity.copy()
+            assert e.run(every) == every
+            for _ in range(every):
+                disp = disp + vel0 * e.dt
+            np.testing.assert_array_equal(e.wall_disp, disp)
+            vel = np.empty(4)
+            K.servo_velocities(e.walls.copy(), e.wall_mode, e.wall_target,
+                               e.wall_integral_steps, vint, e.wall_force, e.wall_stiffness,
+                               1.0, OPTIONS["dt"], 0.5, 0.5, float(every), vel)
+            assert np.all(e.wall_stiffness[[0, 1, 3]] > 0) and e.wall_stiffness[2] == 0
+            np.testing.assert_allclose(e.wall_velocity, vel, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(e.wall_integral_velocity, vint, rtol=0, atol=1e-14)
+            assert e.wall_velocity[2] == 0.5 and e.wall_velocity[3] == -0.5
+            assert e.wall_integral_velocity[1] != 0.0
+    finally:
+        e.close()

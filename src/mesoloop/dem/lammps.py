@@ -21,18 +21,22 @@ agreement and speed.
   kn, friction ``wall_friction``) on four ``region plane``s that move by displacement
   variables (``move v_d0 NULL NULL``); their ``contacts`` arrays give the wall forces.
 - Local damping: ``fix damping/cundall alpha alpha``, the last force fix.
-- The servo law runs inside the LAMMPS run: a ``fix external pf/callback`` calls
-  :meth:`LammpsEngine._servo` every ``servo_every`` steps, after the forces of the step; it
-  reduces the wall forces and contact counts over the ranks, applies the servo law
-  (:func:`mesoloop.dem._kernels.servo_velocities`, the function the built-in engine's step
-  calls: proportional part, PI part, velocity cap) and sets each wall's displacement
-  variable (through LAMMPS internal variables) for the next steps, so a wall moves at
-  constant velocity between two updates. With ``servo_every = 1`` (the
-  default) the walls follow the built-in engine's every-step servo step for step; a coarser
-  update multiplies the loop gain (10 steps with the gain 0.5 made the walls oscillate).
-- ``stop_height`` is exact to the step: the wall motion up to the next servo update is
-  known, so the step at which the height first reaches it is computed ahead and a
-  ``fix halt`` ends the run after that step.
+- The servo law runs inside LAMMPS, without Python in the step loop: ``compute reduce`` sums
+  the wall fixes' contact arrays (each wall's force and number of contacts, over the ranks),
+  ``fix ave/time`` keeps those sums of every ``servo_every``-th step, equal-style variables
+  write the law of :func:`mesoloop.dem._kernels.servo_velocities` (the function the built-in
+  engine's step calls: proportional part with G = gain L t / (sum kn dt), PI part, velocity
+  cap, vmax for a wall that touches nothing) and ``fix controller``s hold the servo's state in
+  internal variables: each wall's displacement (advanced by v dt every step), velocity and
+  integral part (every ``servo_every`` steps). A ``fix controller`` adds ``-kp alpha tau (pv -
+  setpoint)`` to its variable at the end of its steps; with kp = -1 and alpha tau = 1 it
+  adds its process variable, here the change that the law makes. Python sets the walls only
+  in :meth:`set_walls` and :meth:`set_radius` (between runs) and reads them after a run.
+  With ``servo_every = 1`` (the default) the walls follow the built-in engine's every-step
+  servo step for step; a coarser update multiplies the loop gain (10 steps with the gain
+  0.5 made the walls oscillate).
+- ``stop_height`` is exact to the step: ``fix halt`` tests at the end of every step the
+  height at which the walls stood in that step (the very expression of the regions).
 
 Known differences from the built-in engine (``docs/dem.md``, "Against LAMMPS"): the
 sliding velocity's lever arm (LAMMPS takes R, we R - overlap/2), damping at zero velocity
@@ -68,10 +72,15 @@ _WALL_NX = np.array([-1.0, 1.0, 0.0, 0.0])
 _WALL_NY = np.array([0.0, 0.0, -1.0, 1.0])
 _WALL_FIX = ("mwall0", "mwall1", "mwall2", "mwall3")
 _WALL_FIX_B = tuple(f.encode() for f in _WALL_FIX)
-_BASE = tuple(f"base{w}".encode() for w in range(4))
-_VDT = tuple(f"vdt{w}".encode() for w in range(4))
-# no run of this engine gets near this many steps: "no halt planned"
-_NEVER = 2.0**62
+# the servo's state in LAMMPS internal variables: each wall's displacement from its origin,
+# its velocity along its coordinate and its integral part (m/s inward)
+_DISP = tuple(f"mD{w}" for w in range(4))
+_VEL = tuple(f"mV{w}" for w in range(4))
+_INT = tuple(f"mI{w}" for w in range(4))
+# the columns of the wall sums (compute mwsum): contacts of wall w at 2w, and at 2w + 1 the
+# component of the walls' force on the disks along the wall's normal axis
+_SUM_COLUMNS = ("f_mwall0[1] f_mwall0[2] f_mwall1[1] f_mwall1[2] "
+                "f_mwall2[1] f_mwall2[3] f_mwall3[1] f_mwall3[3]")
 
 # LAMMPS library constants (lammps.constants); repeated so that they are known before import
 _STYLE_ATOM, _STYLE_LOCAL = 1, 2
@@ -121,6 +130,26 @@ def _view(address, shape):
 def _num(x):
     """A float for a LAMMPS command: repr round-trips, so LAMMPS reads the very double."""
     return repr(float(x))
+
+
+def _unit_gain(tau):
+    """An alpha with ``(1.0 * alpha) * tau == 1.0`` in doubles, as ``fix controller`` forms it.
+
+    Then a controller with kp = -1 adds its process variable to its control variable as it
+    is (``control += -kp * alpha * tau * err``). 1 / tau, or a neighbour of it; where none
+    hits 1.0 exactly, 1 / tau (the added change is then off by an ulp).
+    """
+    a = 1.0 / tau
+    cand = [a]
+    for direction in (math.inf, 0.0):
+        b = a
+        for _ in range(4):
+            b = math.nextafter(b, direction)
+            cand.append(b)
+    for c in cand:
+        if (1.0 * c) * tau == 1.0:
+            return c
+    return a
 
 
 # ------------------------------------------------------------------ deformability binning
@@ -249,6 +278,9 @@ thickness
         :meth:`run`. ``wall_force`` is the force at the current positions (the built-in engine's
         is that of the step before); ``wall_velocity`` is the velocity the walls move at from
         the current step on.
+    wall_disp : (4,) float
+        Each wall's displacement from where it stood when LAMMPS's regions were made (m); the
+        value LAMMPS holds (``walls`` is that origin plus it).
     """
 
     name = "lammps"
@@ -307,19 +339,13 @@ thickness
         self.step_count = 0
         self.mu = p["friction"]
         self._init_walls()
-        # wall w sits at wall_origin[w] + (wall_base[w] + wall_vdt[w] * step): the very
-        # expression LAMMPS evaluates for its region, so both agree to the bit
-        self.wall_base = np.zeros(4)
-        self.wall_vdt = np.zeros(4)
+        # wall w sits at wall_origin[w] + wall_disp[w]: LAMMPS's internal variable mD<w>,
+        # read back after each run, so that both sides hold the same bits
+        self.wall_disp = np.zeros(4)
         self.stop_height = -1.0
-        self.halt_step = _NEVER
-        # the servo's last update: its step and the integral parts before it, so that
-        # LAMMPS's setup calling the servo again at that step repeats the update exactly
-        self.servo_step = -1
-        self.servo_vint_before = np.zeros(4)
         self.generation = 0
         self._lmp = None
-        self._callback_error = None
+        self._servo_fixes = []
         self._needs_init = True
 
     def agree(self, value):
@@ -439,64 +465,150 @@ thickness
         lines += [f"neighbor {_num(p['skin'])} bin", "neigh_modify delay 0 every 1 check yes",
                   "comm_modify vel yes", f"timestep {_num(self.dt)}",
                   "fix mnve all nve/sphere disc", "fix m2d all enforce2d"]
+        dt = _num(self.dt)
         for w in range(4):
-            lines += [f"variable base{w} internal {_num(self.wall_base[w])}",
-                      f"variable vdt{w} internal {_num(self.wall_vdt[w])}",
-                      f"variable d{w} equal v_base{w}+v_vdt{w}*step"]
-        lines += [f"variable haltstep internal {_num(self.halt_step)}",
-                  "variable halt equal step-v_haltstep"]
+            lines += [f"variable {_DISP[w]} internal {_num(self.wall_disp[w])}",
+                      f"variable {_VEL[w]} internal {_num(self.wall_velocity[w])}",
+                      f"variable {_INT[w]} internal {_num(self.wall_integral_velocity[w])}",
+                      # the displacement at the current step: mD<w> holds that of the step
+                      # mclk, the last one done; LAMMPS's setup (at step mclk) uses it as it
+                      # is, a step (step mclk + 1) adds v dt, as mpos<w> will at its end
+                      f"variable my{w} equal v_{_DISP[w]}+v_{_VEL[w]}*{dt}*(step>v_mclk+0.5)"]
         o = self.wall_origin
+        lines += [f"variable mclk internal {_num(self.step_count)}",
+                  f"variable mstop internal {_num(self.stop_height)}",
+                  # the height of the walls in this step, as the regions have them
+                  f"variable mhit equal ({_num(o[3])}+v_my3)-({_num(o[2])}+v_my2)<=v_mstop"]
         kw = self.kn_wall
         wall_model = (f"granular hooke {_num(kw)} 0.0 tangential linear_history "
                       f"{_num(kw / p['kappa'])} 0.0 {_num(p['wall_friction'])} damping velocity")
         # plane regions: the disks are on the side the normal points to; a new region ID
         # per restart makes the wall fixes keep their shear history but drop the region's
         # stored motion (the displacement variables carry it)
-        planes = [(f"{_num(o[0])} 0 0 1 0 0", "v_d0 NULL NULL"),
-                  (f"{_num(o[1])} 0 0 -1 0 0", "v_d1 NULL NULL"),
-                  (f"0 {_num(o[2])} 0 0 1 0", "NULL v_d2 NULL"),
-                  (f"0 {_num(o[3])} 0 0 -1 0", "NULL v_d3 NULL")]
+        planes = [(f"{_num(o[0])} 0 0 1 0 0", "v_my0 NULL NULL"),
+                  (f"{_num(o[1])} 0 0 -1 0 0", "v_my1 NULL NULL"),
+                  (f"0 {_num(o[2])} 0 0 1 0", "NULL v_my2 NULL"),
+                  (f"0 {_num(o[3])} 0 0 -1 0", "NULL v_my3 NULL")]
         for w, (plane, move) in enumerate(planes):
             lines += [f"region mreg{w}g{g} plane {plane} side in move {move} units box",
                       (f"fix {_WALL_FIX[w]} all wall/gran/region {wall_model} region "
                        f"mreg{w}g{g} contacts")]
         if p["gravity"] != 0.0:
             lines.append(f"fix mgrav all gravity {_num(p['gravity'])} vector 0 -1 0")
-        lines += [f"fix mservo all external pf/callback {p['servo_every']} 1",
-                  "fix mhalt all halt 1 v_halt >= 0.0 error continue message no"]
+        # before the servo's fixes: end_of_step runs in the order of definition, and the
+        # test must see the walls of this step, before mpos<w> moves them on
+        lines += ["fix mhalt all halt 1 v_mhit > 0.5 error continue message no"]
         if p["damping"] > 0:
             # the last force fix: it must see the total force
             lines.append(f"fix mdamp all damping/cundall {_num(p['damping'])} "
                          f"{_num(p['damping'])}")
         lines += ["compute mpairs all property/local patom1 patom2 cutoff radius",
                   "compute mforces all pair/local force p1 p2 cutoff radius",
+                  f"compute mwsum all reduce sum {_SUM_COLUMNS}",
                   "thermo_modify lost error"]
         self._cmd(*lines)
-        # the callback is registered with the C library directly: the module's wrapper
-        # makes numpy arrays of the atoms at every call, which the servo does not need
-        lmp = self._lmp
-        self._callback_ref = lmp.FIX_EXTERNAL_CALLBACK_FUNC(self._servo_callback)
-        lmp.lib.lammps_set_fix_external_callback(lmp.lmp, b"mservo", self._callback_ref, None)
+        self._servo_fixes = []
+        self._define_servo()
+
+    def _define_servo(self):
+        """The servo's fixes for the current wall modes (again whenever Python sets the walls).
+
+        At the end of a step, in this order: ``mclock`` sets ``mclk`` to the step; each
+        moving wall's ``mpos<w>`` adds v dt to its displacement (kp = -1, alpha = 1, every
+        step: tau = dt, so it adds dt * v, the built-in engine's ``coord += v * dt``); at
+        every ``servo_every``-th step ``mwf`` keeps the wall sums, ``mint<w>`` the integral
+        part's change and ``mvel<w>`` the velocity's change from the law. A controller holds
+        its variable's value from its creation on, so the fixes are made again (and LAMMPS's
+        full setup follows) whenever Python changes a velocity or an integral part.
+        """
+        p = self._p
+        if self._servo_fixes:
+            self._cmd(*[f"unfix {f}" for f in self._servo_fixes])
+        dt = _num(self.dt)
+        k = p["servo_every"]
+        # the controller that adds its process variable as it is: (-kp alpha) tau == 1.0
+        alpha = _unit_gain(k * self.dt)
+        o = self.wall_origin
+        t = _num(self.thickness)
+        vmax = _num(p["servo_max_velocity"])
+        every = _num(k)
+        lines = [f"variable mclkerr equal (step-v_mclk)/{dt}",
+                 "fix mclock all controller 1 1.0 -1.0 0.0 0.0 v_mclkerr 0.0 mclk"]
+        fixes = ["mclock"]
+        servo = [w for w in range(4) if self.wall_mode[w] == 1]
+        for w in range(4):
+            if w in servo or self.wall_velocity[w] != 0.0:
+                lines.append(f"fix mpos{w} all controller 1 1.0 -1.0 0.0 0.0 v_{_VEL[w]} 0.0 "
+                             f"{_DISP[w]}")
+                fixes.append(f"mpos{w}")
+        if servo:
+            lines.append(f"fix mwf all ave/time {k} 1 {k} c_mwsum[*]")
+            fixes.append("mwf")
+        height = f"(({_num(o[3])}+v_{_DISP[3]})-({_num(o[2])}+v_{_DISP[2]}))"
+        width = f"(({_num(o[1])}+v_{_DISP[1]})-({_num(o[0])}+v_{_DISP[0]}))"
+        law = []
+        for w in servo:
+            length = height if w < 2 else width
+            # the force on the wall: -(sum f . n_out); n_out is -x, +x, -y, +y
+            force = f"f_mwf[{2 * w + 2}]" if w in (0, 2) else f"-f_mwf[{2 * w + 2}]"
+            gain = _num(p["servo_gain"])
+            lines += [
+                f"variable mk{w} equal f_mwf[{2 * w + 1}]*{_num(self.kn_wall)}",
+                f"variable merr{w} equal {_num(self.wall_target[w])}-{force}/({length}*{t})",
+                # G err; the denominator is never 0 (a wall without contacts takes vmax)
+                f"variable mup{w} equal {gain}*{length}*{t}/((v_mk{w}+(v_mk{w}==0))*{dt})"
+                f"*v_merr{w}",
+                f"variable mu{w} equal ternary(v_mk{w}>0,v_mup{w}+v_{_INT[w]},"
+                f"ternary(v_merr{w}>0,{vmax},-{vmax}))",
+                # the capped speed, inward: +x, -x, +y, -y along the coordinate
+                f"variable mvnew{w} equal {'' if w in (0, 2) else '-'}ternary(v_mu{w}>{vmax},"
+                f"{vmax},ternary(v_mu{w}<-{vmax},-{vmax},v_mu{w}))",
+                f"variable mdv{w} equal v_mvnew{w}-v_{_VEL[w]}"]
+            isteps = float(self.wall_integral_steps[w])
+            if isteps > 0.0:
+                inc = f"{every}*v_mup{w}/{_num(isteps)}"
+                # vint + inc, clamped to the cap (the change added: exactly inc unclamped)
+                lines += [
+                    f"variable mvi{w} equal v_{_INT[w]}+{inc}",
+                    f"variable mdi{w} equal ternary(v_mk{w}>0,ternary(v_mvi{w}>{vmax},"
+                    f"{vmax}-v_{_INT[w]},ternary(v_mvi{w}<-{vmax},-{vmax}-v_{_INT[w]},{inc})),"
+                    "0.0)"]
+                law.append(f"fix mint{w} all controller {k} {_num(alpha)} -1.0 0.0 0.0 "
+                           f"v_mdi{w} 0.0 {_INT[w]}")
+                fixes.append(f"mint{w}")
+        # the integral parts first: the velocity takes the new one, as in the law
+        for w in servo:
+            law.append(f"fix mvel{w} all controller {k} {_num(alpha)} -1.0 0.0 0.0 v_mdv{w} "
+                       f"0.0 {_VEL[w]}")
+            fixes.append(f"mvel{w}")
+        self._cmd(*lines, *law)
+        self._servo_fixes = fixes
+        self._needs_init = True
 
     def _setup_run(self):
         """``run 0``: LAMMPS's setup, so that forces, wall contacts and the servo are current."""
         self._run_command(0)
 
     # ------------------------------------------------------------------ walls
-    def _wall_position(self, step):
-        """(4,) wall coordinates at ``step``, by LAMMPS's expression (see ``wall_base``)."""
-        return self.wall_origin + (self.wall_base + self.wall_vdt * float(step))
-
     def _set_internal(self, name, value):
-        # the C library directly: the module's wrapper costs several times more, and this
-        # runs at every servo update
-        self._lmp.lib.lammps_set_internal_variable(self._lmp.lmp, name, float(value))
+        self._lmp.lib.lammps_set_internal_variable(self._lmp.lmp, name.encode(), float(value))
+
+    def _read_walls(self):
+        """The servo's state as LAMMPS holds it after a run: walls, velocities, integral parts."""
+        get = self._lmp.extract_variable
+        self.wall_disp = np.array([get(_DISP[w]) for w in range(4)], np.float64)
+        self.wall_velocity = np.array([get(_VEL[w]) for w in range(4)], np.float64)
+        self.wall_integral_velocity = np.array([get(_INT[w]) for w in range(4)], np.float64)
+        self.walls = self.wall_origin + self.wall_disp
+        self.wall_force, count = self._wall_sums()
+        self.wall_stiffness = count * self.kn_wall
 
     def _wall_sums(self):
         """(4,) normal force on each wall and (4,) number of its contacts, over all ranks.
 
         Summed here from the wall fixes' contact arrays of this rank's disks (read through
-        the C library: this runs at every servo update), then over the ranks.
+        the C library), then over the ranks: for the records and :meth:`set_walls`; in the
+        run LAMMPS's ``compute mwsum`` forms the same sums.
         """
         lib, handle = self._lmp.lib, self._lmp.lmp
         nlocal = lib.lammps_extract_setting(handle, b"nlocal")
@@ -518,80 +630,34 @@ thickness
         force = -(v[:, 1] * _WALL_NX + v[:, 2] * _WALL_NY)
         return force, v[:, 0].copy()
 
-    def _servo_callback(self, caller, ntimestep, nlocal, tag, x, fext):
-        # called by LAMMPS (fix external) after the forces of a step; an exception cannot
-        # cross the C library, so it is kept and raised when the run returns
-        try:
-            if nlocal > 0:
-                # the fix adds its per-atom force array (contiguous rows): none here
-                ctypes.memset(fext[0], 0, 24 * int(nlocal))
-            self._servo(int(ntimestep))
-        except BaseException as exc:  # noqa: BLE001 - re-raised after the run
-            self._callback_error = exc
+    def _servo_now(self, every):
+        """The servo law applied here to the forces of the current state (LAMMPS set up).
 
-    def _servo(self, step):
-        """The servo law (the built-in engine's function) after the forces of ``step``;
-        plans the next steps."""
-        force, count = self._wall_sums()
-        if step == self.servo_step:
-            # LAMMPS's setup calls again at a step already done: repeat, do not add twice
-            vint = self.servo_vint_before.copy()
-        else:
-            vint = self.wall_integral_velocity.copy()
-            self.servo_vint_before = vint.copy()
-        self.servo_step = step
+        ``every``: the steps' worth the integral parts grow by. The walls move at the new
+        velocities from the next step on.
+        """
         p = self._p
+        force, count = self._wall_sums()
         stiffness = count * self.kn_wall
+        vint = self.wall_integral_velocity.copy()
         vel = np.empty(4)
-        K.servo_velocities(self._wall_position(step), self.wall_mode, self.wall_target,
+        K.servo_velocities(self.walls, self.wall_mode, self.wall_target,
                            self.wall_integral_steps, vint, force, stiffness, self.thickness,
-                           self.dt, p["servo_gain"], p["servo_max_velocity"],
-                           float(p["servo_every"]), vel)
-        self.wall_integral_velocity = vint
-        self.wall_force = force
-        self.wall_stiffness = stiffness
-        self._set_wall_velocity(vel.tolist(), step)
-        # the run stops after this step at the earliest (fix halt acts at its end)
-        self._plan_halt(step, step)
-
-    def _set_wall_velocity(self, vel, step):
-        """Walls move at ``vel`` from ``step`` on (displacement re-based where it changes)."""
-        base, old = self.wall_base.tolist(), self.wall_vdt.tolist()
+                           self.dt, p["servo_gain"], p["servo_max_velocity"], float(every), vel)
+        self.wall_force, self.wall_stiffness = force, stiffness
         for w in range(4):
-            vdt = vel[w] * self.dt
-            if vdt != old[w]:
-                here = base[w] + old[w] * float(step)
-                base[w] = here - vdt * float(step)
-                self._set_internal(_BASE[w], base[w])
-                self._set_internal(_VDT[w], vdt)
-                old[w] = vdt
-        self.wall_base, self.wall_vdt = np.array(base), np.array(old)
-        self.wall_velocity = np.array(vel, np.float64)
-
-    def _plan_halt(self, first, step):
-        """The first step from ``first`` up to the servo update after ``step`` at which the
-        height has reached stop_height; ``fix halt`` ends the run after it."""
-        halt = _NEVER
-        if self.stop_height < 0.0 and self.halt_step == _NEVER:
-            return
-        if self.stop_height >= 0.0:
-            k = self._p["servo_every"]
-            last = (step // k + 1) * k
-            steps = np.arange(first, last + 1, dtype=np.float64)
-            if steps.size:
-                top = self.wall_origin[3] + (self.wall_base[3] + self.wall_vdt[3] * steps)
-                bottom = self.wall_origin[2] + (self.wall_base[2] + self.wall_vdt[2] * steps)
-                hit = np.flatnonzero(top - bottom <= self.stop_height)
-                if hit.size:
-                    halt = float(steps[hit[0]])
-        self.halt_step = halt
-        self._set_internal(b"haltstep", halt)
+            self._set_internal(_VEL[w], vel[w])
+            self._set_internal(_INT[w], vint[w])
+        self.wall_velocity, self.wall_integral_velocity = vel, vint
+        # the controllers hold the values they were made with: make them again
+        self._define_servo()
 
     def set_walls(self, modes, targets, integral_steps=None):
         """Choose how each wall moves (as :meth:`mesoloop.dem.DEMSystem.set_walls`).
 
-        The servo law is applied at once to the forces of the current state, so the walls'
-        next step follows the new modes, as in the built-in engine.
+        The servo law is applied at once (here, in Python) to the forces of the current
+        state, so the walls' next step follows the new modes, as in the built-in engine; from
+        then on LAMMPS applies it itself.
 
         Parameters
         ----------
@@ -605,9 +671,9 @@ thickness
         self.wall_mode, self.wall_target, self.wall_integral_steps = wall_settings(
             modes, targets, integral_steps)
         self.wall_integral_velocity = np.zeros(4)
-        # the decision for the next step, from the forces of this one
-        self.servo_step = -1
-        self._servo(self.step_count)
+        # the decision for the next step, from the forces of this one (then LAMMPS's own
+        # servo fixes go on from the next step)
+        self._servo_now(self._p["servo_every"])
 
     def set_radius(self, radius):
         """Give the disks new radii (masses stay; LAMMPS's moment of inertia follows the radius).
@@ -615,6 +681,8 @@ thickness
         In the deformability mode the stiffness types are kept when the radii are those of
         the types times one factor (the radius growth), and redrawn otherwise with the same
         number of types (an :class:`InputError` if the error then exceeds ``kn_tolerance``).
+        Servo walls take their next step's velocity from the forces with the new radii (the
+        integral parts as they are: the step's update is not counted twice).
 
         Parameters
         ----------
@@ -640,26 +708,23 @@ thickness
         self.radius = rad
         # the neighbour cut-offs follow the radii: LAMMPS's full setup before the next step
         self._needs_init = True
-        # LAMMPS's setup calls the servo again at this step, with the new contacts; it
-        # repeats the step's update from the integral parts before it (see _servo)
         self._setup_run()
+        if np.any(self.wall_mode == 1):
+            self._servo_now(0.0)
 
     # ------------------------------------------------------------------ stepping
     def _run_command(self, n_steps):
         pre = "yes" if self._needs_init else "no"
-        self._callback_error = None
         before = self._lmp.extract_global("ntimestep")
         try:
             self._lmp.command(f"run {int(n_steps)} pre {pre} post no")
         except Exception as exc:
             after = int(self._lmp.extract_global("ntimestep"))
             raise BlowUpError(f"LAMMPS stopped at step {after}: {exc}", after) from None
-        if self._callback_error is not None:
-            raise self._callback_error
         self._needs_init = False
         after = int(self._lmp.extract_global("ntimestep"))
         self.step_count = after
-        self.walls = self._wall_position(after)
+        self._read_walls()
         self._gather_state()
         return after - int(before)
 
@@ -689,10 +754,11 @@ thickness
             self.mu = mu
             self._cmd(*self._pair_coeff_commands(mu))
             self._needs_init = True
-        self.stop_height = float(stop_height)
+        if float(stop_height) != self.stop_height:
+            self.stop_height = float(stop_height)
+            self._set_internal("mstop", self.stop_height)
         if int(n_steps) <= 0:
             return 0
-        self._plan_halt(self.step_count + 1, self.step_count)
         done = self._run_command(n_steps)
         self._check_bad()
         self._keep_box()
@@ -930,9 +996,9 @@ thickness
     # ------------------------------------------------------------------ checkpoints
     _ARRAYS = ("radius", "mass", "walls", "wall_origin", "wall_mode", "wall_target",
                "wall_integral_steps", "wall_integral_velocity", "wall_velocity", "wall_force",
-               "wall_stiffness", "wall_base", "wall_vdt", "servo_vint_before",
+               "wall_stiffness", "wall_disp",
                "types", "kn_table", "type_radius", "box")
-    _SCALARS = ("step_count", "mu", "stop_height", "halt_step", "servo_step", "generation",
+    _SCALARS = ("step_count", "mu", "stop_height", "generation",
                 "kn_max_error")
 
     def state_dict(self):
@@ -1000,12 +1066,17 @@ thickness
                 p[key[2:]] = state[key].item()
         self._p = p
         self._init_python_side()
+        if "a_wall_disp" not in state and "a_wall_base" in state:
+            # a checkpoint of the engine whose servo ran in Python: the walls' displacement
+            # was base + (v dt) step
+            state = dict(state)
+            state["a_wall_disp"] = (np.asarray(state["a_wall_base"]) + np.asarray(
+                state["a_wall_vdt"]) * float(state["s_step_count"]))
         for k in cls._ARRAYS:
             setattr(self, k, np.array(state[f"a_{k}"]))
         for k in cls._SCALARS:
             setattr(self, k, state[f"s_{k}"].item())
         self.step_count = int(self.step_count)
-        self.servo_step = int(self.servo_step)
         self.generation = int(self.generation) + 1
         self._open(comm)
         path = tmp = None
