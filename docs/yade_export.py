@@ -65,11 +65,18 @@ def export(folder="."):
 def _demo():
     """200 spheres (2D-like, frictional) settling into a box under gravity, exported every
     6000 iterations until at rest (YADE's unbalanced force below 1e-8, 10 frames at least):
-    a pile with contacts in every direction, hence loops."""
+    a pile with contacts in every direction, hence loops.
+
+    The demo's spheres do not rotate either (``blockedDOFs = "zXYZ"``): free to roll, the
+    pile crept for a time that varied from run to run (60,000 to over 600,000 iterations,
+    the same script in the same YADE), so it sometimes never came to rest within the
+    script's 100 exports; without rotation it is at rest (unbalanced force about 1e-10)
+    after the first 10 exports in every run tried. Without rolling, a friction angle of
+    0.5 rad stood the pile in arches with few loops (about 60); 0.15 rad gives about 115."""
     import random
 
     random.seed(1)
-    O.materials.append(FrictMat(young=1e8, poisson=0.3, frictionAngle=0.5, density=2600))
+    O.materials.append(FrictMat(young=1e8, poisson=0.3, frictionAngle=0.15, density=2600))
     # floor and two side walls, 0.3 m apart
     O.bodies.append(utils.box((0.15, -0.05, 0), (0.25, 0.05, 0.1), fixed=True))
     O.bodies.append(utils.box((-0.05, 0.4, 0), (0.05, 0.45, 0.1), fixed=True))
@@ -79,7 +86,7 @@ def _demo():
         r = random.uniform(0.008, 0.012)
         x = 0.02 + 0.026 * col + (0.013 if row % 2 else 0.0)
         s = utils.sphere((x, 0.015 + 0.026 * row, 0), r)
-        s.state.blockedDOFs = "zXY"
+        s.state.blockedDOFs = "zXYZ"
         O.bodies.append(s)
     O.engines = [
         ForceResetter(),
