@@ -52,7 +52,7 @@ def dense_packing(n, seed=0):
 
 
 def rate(s, steps, parallel):
-    s.parallel = parallel
+    s.parallel, s.auto_threads = parallel, False  # fixed, not chosen by timing
     s.run(200)  # warm: compiled, neighbour list fresh
     t = time.perf_counter()
     s.run(steps)

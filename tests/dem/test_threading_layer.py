@@ -1,7 +1,9 @@
-"""numba's threading layer: OpenMP first, set where the engine first needs its threads.
+"""numba's threading layer: OpenMP first, set where the engine first needs its threads,
+and its threads started waiting passively.
 
-A run from Python (no command line) gets OpenMP where it loads; a user's own choice (the
-environment, or ``numba.config`` set before) wins; importing mesoloop changes nothing.
+A run from Python (no command line) gets OpenMP where it loads, its threads waiting
+passively at the barriers; a user's own choice (the environment, or ``numba.config`` set
+before) wins; importing mesoloop changes nothing.
 """
 
 import os
@@ -75,7 +77,13 @@ def fresh(monkeypatch):
     monkeypatch.setattr(config, "THREADING_LAYER_PRIORITY", list(NUMBA_DEFAULT))
     monkeypatch.delenv("NUMBA_THREADING_LAYER", raising=False)
     monkeypatch.delenv("NUMBA_THREADING_LAYER_PRIORITY", raising=False)
-    return config
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    # the threads of this process run already: a launch records the policy it would start
+    config.launched = []
+    monkeypatch.setattr(parallel, "_launch_threads",
+                        lambda: config.launched.append(os.environ.get("OMP_WAIT_POLICY")))
+    yield config
+    del config.launched
 
 
 def test_openmp_is_put_first_once(fresh):
@@ -105,3 +113,34 @@ def test_a_user_setting_wins(fresh, monkeypatch, user):
     before = list(fresh.THREADING_LAYER_PRIORITY)
     assert not _threads.prefer_openmp()
     assert fresh.THREADING_LAYER_PRIORITY == before
+
+
+def test_the_threads_start_waiting_passively_and_the_environment_is_given_back(fresh):
+    _threads.prefer_openmp()
+    assert fresh.launched == ["PASSIVE"]
+    assert "OMP_WAIT_POLICY" not in os.environ
+
+
+def test_a_users_wait_policy_wins(fresh, monkeypatch):
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    _threads.prefer_openmp()
+    # not started here: numba starts them at its first threaded kernel, with the user's
+    assert fresh.launched == [] and os.environ["OMP_WAIT_POLICY"] == "ACTIVE"
+
+
+@pytest.mark.skipif(not _openmp_loads(), reason="numba's OpenMP layer does not load here")
+def test_a_python_run_gets_openmp_threads_that_wait_passively():
+    # libgomp prints the settings it started with where OMP_DISPLAY_ENV is set
+    script = RUN + "print('policy' if 'OMP_WAIT_POLICY' in os.environ else 'none')\n"
+    for policy, seen in [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")]:
+        environ = {k: v for k, v in os.environ.items()
+                   if not k.startswith("NUMBA_THREADING") and k != "OMP_WAIT_POLICY"}
+        environ["OMP_DISPLAY_ENV"] = "true"
+        if policy:
+            environ["OMP_WAIT_POLICY"] = policy
+        out = subprocess.run([sys.executable, "-c", script, ""], env=environ,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        assert f"OMP_WAIT_POLICY = '{seen}'" in out.stderr
+        # the environment given back: only the user's own policy remains
+        assert out.stdout.split()[-1] == ("policy" if policy else "none")

@@ -39,6 +39,7 @@ repeats the history of a run that was never stopped, bit for bit.
 """
 
 import contextlib
+import json
 import math
 import os
 import signal
@@ -335,6 +336,8 @@ class _Driver:
         # steps and wall-clock seconds of each of rundir.DEM_PHASES, all sessions together
         self.phase_steps = np.zeros(3, np.int64)
         self.phase_wall = np.zeros(3)
+        # what threads = "auto" chose in the earlier sessions (DEMSystem.thread_choices)
+        self.threads_before = None
         # the isotropic stage's relaxation after the growth (resolved: never "auto" here)
         self.fire = config.protocol.isotropic_relaxation == "fire"
 
@@ -369,6 +372,9 @@ class _Driver:
             d_engine=np.array(self.engine_name),
             d_phase_steps=self.phase_steps.copy(), d_phase_wall=self.phase_wall.copy(),
             d_config=np.frombuffer(to_toml(self.config).encode(), np.uint8))
+        threads = self.thread_choices()
+        if threads is not None:
+            st["d_threads"] = np.frombuffer(json.dumps(threads).encode(), np.uint8)
         if self.writes:
             _io.write_npz(self.run_dir / rundir.CHECKPOINT, st, durable=True)
         self.checkpoint_step = self.system.step_count
@@ -410,6 +416,8 @@ class _Driver:
         if "d_phase_steps" in st:
             self.phase_steps = np.array(st["d_phase_steps"], np.int64)
             self.phase_wall = np.array(st["d_phase_wall"], np.float64)
+        if "d_threads" in st:
+            self.threads_before = json.loads(np.asarray(st["d_threads"]).tobytes().decode())
 
     def phase(self):
         """The index in ``rundir.DEM_PHASES`` of what the next steps do."""
@@ -419,11 +427,18 @@ class _Driver:
         growing = self.scale != 1.0 and self.system.step_count < p.growth_steps
         return 0 if growing else 1
 
+    def thread_choices(self):
+        """What the engine's ``threads = "auto"`` chose over all sessions, or None."""
+        choices = getattr(self.system, "thread_choices", None)
+        return self.threads_before if choices is None else choices(self.threads_before)
+
     def write_meta(self, status):
-        """``simulation.json``: the status and the steps and seconds of each stage."""
+        """``simulation.json``: the status, the steps and seconds of each stage, and what
+        ``threads = "auto"`` chose (threads or one core) and when, where it chose."""
         if not self.writes:
             return
         phases = rundir.DEM_PHASES
+        threads = self.thread_choices()
         _io.write_json(self.run_dir / rundir.SIMULATION_META, {
             "status": status, "engine": self.engine_name,
             "isotropic_relaxation": self.config.protocol.isotropic_relaxation,
@@ -431,6 +446,7 @@ class _Driver:
                       "total": int(self.system.step_count)},
             "wall_time_s": {**dict(zip(phases, self.phase_wall.round(3).tolist())),
                             "total": round(float(self.phase_wall.sum()), 3)},
+            **({} if threads is None else {"threads": threads}),
             "provenance": _io.provenance(engine=self.engine_name)}, durable=True)
 
     # ----------------------------------------------------------- records

@@ -27,6 +27,7 @@ checkpoint is exact and a resumed run repeats the uninterrupted one bit for bit.
 """
 
 import math
+import time
 
 import numpy as np
 
@@ -45,7 +46,8 @@ __all__ = ["DEMSystem", "EngineParameters", "Measurement", "BlowUpError",
 #: the bound of ``integration.safety_factor``.
 MAX_SAFETY = spec_of("integration.safety_factor")[0].le
 
-#: From this many disks on, :class:`DEMSystem` uses threads by default.
+#: From this many disks on, :class:`DEMSystem` may use threads by default (``"auto"``: it
+#: times threads against one core and takes the faster, see :meth:`DEMSystem.run`).
 PARALLEL_MIN = 2000
 #: The default largest step of :meth:`DEMSystem.relax`, in units of
 #: :func:`critical_time_step`: that of ``protocol.fire_max_time_step``.
@@ -186,8 +188,9 @@ class DEMSystem(Engine):
     omega : (N,) array_like, optional
         Initial velocities (m/s) and angular velocities (rad/s); zero by default.
     parallel : bool, optional
-        Use numba's threads (default: as ``params.threads`` says; its "auto" from
-        ``PARALLEL_MIN`` disks on). Results are bitwise the same either way.
+        Use numba's threads (True) or one core (False), fixed. Default: as
+        ``params.threads`` says, its "auto" choosing by measurement from ``PARALLEL_MIN``
+        disks on (:attr:`auto_threads`). Results are bitwise the same either way.
     **changes
         Fields of :class:`EngineParameters` that replace those of ``params``
         (``DEMSystem(p, r, w, friction=0.3, damping=0.0)``).
@@ -241,9 +244,16 @@ class DEMSystem(Engine):
         self.skin = skin
         self._init_walls()
         self.wall_shear = np.zeros((n, 4))
+        auto = parallel is None and prm.threads == "auto"
         if parallel is None:
             parallel = {"auto": n >= PARALLEL_MIN, "yes": True, "no": False}[prm.threads]
+        #: Threads allowed (with :attr:`auto_threads` False: always used).
         self.parallel = bool(parallel)
+        #: Whether :meth:`run` and :meth:`relax` time threads against one core and take
+        #: the faster (``threads = "auto"`` from ``PARALLEL_MIN`` disks on).
+        self.auto_threads = bool(auto and self.parallel)
+        self._chooser = None
+        self._threaded = self.parallel
         self.fire_max_dt = prm.fire_max_time_step * tc
         self.fire_wall_mass = prm.fire_wall_mass
         # FIRE's state (step 0: not started; see _kernels.FIRE_*)
@@ -297,12 +307,11 @@ class DEMSystem(Engine):
         size = max(cell, math.sqrt((hi[0] - lo[0]) * (hi[1] - lo[1]) / (4.0 * self.n + 16)))
         ncx = max(1, int(math.ceil((hi[0] - lo[0]) / size)))
         ncy = max(1, int(math.ceil((hi[1] - lo[1]) / size)))
-        if self.parallel:
-            _threads.prefer_openmp()
+        _threads.prefer_openmp()  # loading a kernel with a threaded loop starts the threads
         nb_start, nb_j = K.build_pairs(pos, self.radius, lo[0], lo[1], size, ncx, ncy, self.skin,
-                                       self.parallel)
+                                       self._threaded)
         shear = np.empty(nb_j.shape[0])
-        carry = K.carry_shear if self.parallel else K.carry_shear_serial
+        carry = K.carry_shear if self._threaded else K.carry_shear_serial
         carry(self.nb_start, self.nb_j, self.shear, nb_start, nb_j, shear)
         self.nb_start, self.nb_j, self.shear = nb_start, nb_j, shear
         self.nb_i, self.pair_static, self.rv_start, self.rv_k = K.pair_arrays(
@@ -384,18 +393,30 @@ class DEMSystem(Engine):
     def _drive(self, kernel, extra, n_steps, friction):
         """Call ``kernel(*state, *extra, max_steps, parallel)`` (:func:`_kernels.run_steps`
         or :func:`_kernels.fire_steps`) until ``n_steps`` are done or it reports the
-        height; rebuild the lists when it asks. Returns the steps done."""
+        height; rebuild the lists when it asks. Returns the steps done.
+
+        With :attr:`auto_threads` the steps go in the windows of a
+        :class:`mesoloop._threads.ThreadChooser`, each on threads or one core as it says
+        (the kernels give the same numbers either way, so a window ends at any step)."""
         mu = self.friction if friction is None else float(friction)
-        if self.parallel:
-            _threads.prefer_openmp()
+        _threads.prefer_openmp()
+        chooser = self._thread_chooser()
         done = 0
         while done < n_steps:
+            want = n_steps - done
+            if chooser is not None:
+                self._threaded = chooser.threaded
+                want = min(want, chooser.window_left)
+                start = time.perf_counter()
+            else:
+                self._threaded = self.parallel
             if self.needs_rebuild:
                 self.rebuild()
-            steps, status = kernel(*self._kernel_state(mu), *extra, int(n_steps - done),
-                                   self.parallel)
+            steps, status = kernel(*self._kernel_state(mu), *extra, int(want), self._threaded)
             done += steps
             self.step_count += steps
+            if chooser is not None:
+                chooser.record(steps, time.perf_counter() - start, self.step_count)
             if status & K.ST_BAD:
                 raise BlowUpError(self._bad_reason(), self.step_count)
             if status & K.ST_REBUILD:
@@ -403,6 +424,35 @@ class DEMSystem(Engine):
             if status & K.ST_HEIGHT:
                 break
         return done
+
+    def _thread_chooser(self):
+        """The chooser of :attr:`auto_threads` (made at the first run), or None."""
+        if not (self.auto_threads and self.parallel):
+            return None
+        if self._chooser is None:
+            import numba
+
+            if numba.get_num_threads() < 2:
+                return None  # one thread: nothing to choose (an ensemble member's share)
+            self._chooser = _threads.ThreadChooser()
+        return self._chooser
+
+    def thread_choices(self, earlier=None):
+        """What ``threads = "auto"`` chose, and when (None where the choice is fixed).
+
+        Parameters
+        ----------
+        earlier : dict, optional
+            The same of the run's earlier sessions (from its checkpoint), continued.
+
+        Returns
+        -------
+        dict or None
+            :meth:`mesoloop._threads.ThreadChooser.summary`, with ``"setting": "auto"``.
+        """
+        if self._chooser is None:
+            return earlier
+        return {"setting": "auto", **self._chooser.summary(earlier)}
 
     def relax(self, n_steps, *, friction=None):
         """Up to ``n_steps`` steps of the FIRE minimiser towards mechanical equilibrium.
@@ -524,7 +574,7 @@ class DEMSystem(Engine):
     _SCALARS = ("n", "thickness", "mode", "emod_t", "kn_const", "kn_wall", "inv_kappa",
                 "friction", "wall_friction", "damping", "gravity", "servo_gain",
                 "servo_max_velocity", "critical_dt", "dt", "skin", "step_count",
-                "needs_rebuild", "parallel", "fire_max_dt", "fire_wall_mass")
+                "needs_rebuild", "parallel", "auto_threads", "fire_max_dt", "fire_wall_mass")
 
     def state_dict(self):
         """Everything the future of the run depends on, as a dict of numpy arrays.
@@ -556,9 +606,10 @@ class DEMSystem(Engine):
         """
         self = cls.__new__(cls)
         # absent from the states of versions before FIRE: a relaxation not started
+        # (and before the choice of threads by measurement: the threads fixed)
         state = {"a_fire": np.zeros(K.FIRE_SIZE), "s_fire_max_dt": np.array(
             FIRE_MAX_DT * float(state["s_critical_dt"])), "s_fire_wall_mass": np.array(
-            ProtocolConfig.fire_wall_mass), **state}
+            ProtocolConfig.fire_wall_mass), "s_auto_threads": np.array(False), **state}
         for k in cls._ARRAYS:
             # copies: two systems restored from one dict must not share their state
             setattr(self, k, np.array(state[f"a_{k}"], order="C"))
@@ -570,5 +621,8 @@ class DEMSystem(Engine):
         self.step_count = int(self.step_count)
         self.needs_rebuild = bool(self.needs_rebuild)
         self.parallel = bool(self.parallel)
+        self.auto_threads = bool(self.auto_threads)
+        self._chooser = None
+        self._threaded = self.parallel
         self._allocate_work()
         return self
