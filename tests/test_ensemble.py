@@ -254,3 +254,42 @@ def test_report_in_chromium(ens, tmp_path):
         assert_whole_page(browser)
         shot = browser.screenshot(tmp_path / "ensemble.png")
         assert shot.stat().st_size > 50_000
+
+
+def _lammps_available():
+    try:
+        import lammps  # noqa: F401
+        from mesoloop.dem import _mpi
+    except ImportError:
+        return False
+    return _mpi.mpich_file("bin", "mpiexec") is not None
+
+
+@pytest.mark.skipif(not _lammps_available(),
+                    reason='LAMMPS or the mpich wheel is not installed (pip install '
+                           '"mesoloop[lammps]")')
+def test_members_on_lammps_under_mpi_ranks(tmp_path):
+    out = tmp_path / "E"
+    small = TINY
+    res = subprocess.run([sys.executable, "-m", "mesoloop", "ensemble", *small, "--seeds", "1",
+                          "--engine", "lammps", "--ranks", "2", "-o", str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert 'engine = "lammps"' in (out / "ensemble.toml").read_text()
+    member = out / "members" / "seed=0"
+    sim = json.loads((member / rundir.SIMULATION_META).read_text())
+    assert sim["status"] == "finished" and sim["engine"] == "lammps" and sim["ranks"] == [2]
+    assert (member / rundir.INDEXES).is_file() and (out / "report.html").is_file()
+    status = json.loads((out / "ensemble.json").read_text())["members"]
+    assert [m["status"] for m in status] == ["finished"]
+    # the engine is part of the member set; the ranks are how it runs
+    again = CliRunner().invoke(main, ["ensemble", *small, "--seeds", "1", "-o", str(out)])
+    assert again.exit_code == 2 and "engine builtin here, lammps in it" in again.output
+
+
+def test_ranks_need_the_lammps_engine(tmp_path):
+    res = CliRunner().invoke(main, ["ensemble", *TINY, "--ranks", "2", "-o",
+                                    str(tmp_path / "E")])
+    assert res.exit_code == 2
+    assert "--ranks: MPI ranks are for the LAMMPS engine; add --engine lammps" in res.output
+    assert not (tmp_path / "E" / "members").exists()

@@ -1024,9 +1024,14 @@ def run_cmd(preset_name, particles, max_axial_strain, seed, config_file, sets, e
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
               help="Send the members to this dask.distributed scheduler (mesoloop[dask]); "
                    "the folder must be shared with the workers.")
+@click.option("--engine", type=click.Choice(["builtin", "lammps"]), default=None,
+              help="The members' DEM engine (default: builtin; part of the member set).")
+@click.option("--ranks", type=click.IntRange(min=1), default=None,
+              help="Run each member's simulation on this many MPI ranks under the mpich "
+                   "wheel's mpiexec (--engine lammps; --jobs J uses J x N cores).")
 @_progress_option
 def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, member_reports,
-                 retry_failed, aggregate_only, jobs, dask_address, progress):
+                 retry_failed, aggregate_only, jobs, dask_address, engine, ranks, progress):
     """Many studies: members = seeds x swept values, each a run directory
     (OUT/members/NAME/), then their bands, statistics, claims and OUT/report.html.
 
@@ -1039,17 +1044,19 @@ def ensemble_cmd(out, preset_name, config_file, sets, seeds, sweeps, images, mem
     from .ensemble import (ENSEMBLE_FILE, EXIT_SOME_FAILED, ensemble_spec, parse_seeds,
                            run_ensemble)
 
-    given = preset_name or config_file or sets or seeds or sweeps or images is not None
+    given = (preset_name or config_file or sets or seeds or sweeps or images is not None
+             or engine is not None)
     if given or not (Path(out) / ENSEMBLE_FILE).is_file():
         from .config import resolve_config
 
         analysis = _analysis(None, config_file, sets, **{"--images": ("images", images)})
         spec = ensemble_spec(resolve_config(preset_name, config_file, None, sets),
                              parse_seeds(seeds or "1"), sweeps, analysis=analysis,
-                             member_reports=member_reports)
+                             member_reports=member_reports, engine=engine or "builtin")
     else:
         spec = None  # carry on with the folder's own member set
-    res = run_ensemble(out, spec, jobs=jobs, dask=dask_address, progress=progress,
+    res = run_ensemble(out, spec, jobs=jobs, dask=dask_address, ranks=ranks,
+                       progress=progress,
                        retry_failed=retry_failed, aggregate_only=aggregate_only,
                        echo=click.echo)
     if res.interrupted:

@@ -262,7 +262,8 @@ class IntegrationConfig:
                         "more than half the skin.", gt=0, le=2)
     gravity: float = param(0.0, "Acceleration along -y (0 in the paper's test).", "m/s^2")
     threads: str = param("auto", "Run the kernels on numba's threads ('yes'), serially "
-                         "('no'), or on threads from 2000 disks on ('auto').",
+                         "('no'), or from 2000 disks on on whichever of the two the "
+                         "engine times faster, timed again as the run goes ('auto').",
                          choices=("auto", "yes", "no"))
 
 

@@ -202,6 +202,9 @@ class EnsembleSpec:
     member_reports : bool
         Whether each member writes its own ``report.html`` (the default; without, a member
         is a complete study but for its page).
+    engine : {"builtin", "lammps"}
+        The DEM engine of every member (part of the member set: the engines' histories
+        differ within their spread, not bit for bit).
     """
 
     base: dict
@@ -209,6 +212,7 @@ class EnsembleSpec:
     seeds: tuple
     sweeps: tuple = ()
     member_reports: bool = True
+    engine: str = "builtin"
 
     @property
     def sweep_keys(self):
@@ -241,8 +245,10 @@ class EnsembleSpec:
 
         lines = ["# mesoloop ensemble: the base parameters, the seeds and the sweeps",
                  "[ensemble]", f"seeds = [{', '.join(map(str, self.seeds))}]",
-                 f"member_reports = {'true' if self.member_reports else 'false'}", "",
-                 "[ensemble.sweeps]"]
+                 f"member_reports = {'true' if self.member_reports else 'false'}"]
+        if self.engine != "builtin":  # (the files of builtin ensembles stay as they were)
+            lines.append(f'engine = "{self.engine}"')
+        lines += ["", "[ensemble.sweeps]"]
         for key, values in self.sweeps:
             lines.append(f'"{key}" = [' + ", ".join(_toml_value(v) for v in values) + "]")
         lines.append("")
@@ -252,7 +258,8 @@ class EnsembleSpec:
         return "\n".join(lines)
 
 
-def ensemble_spec(base, seeds, sweeps=(), analysis=None, member_reports=True):
+def ensemble_spec(base, seeds, sweeps=(), analysis=None, member_reports=True,
+                  engine="builtin"):
     """An :class:`EnsembleSpec` from a base configuration.
 
     Parameters
@@ -266,6 +273,8 @@ def ensemble_spec(base, seeds, sweeps=(), analysis=None, member_reports=True):
     analysis : AnalysisConfig, optional
         From :func:`mesoloop.config.resolve_analysis` (default: the defaults).
     member_reports : bool
+    engine : {"builtin", "lammps"}
+        The members' DEM engine (``--engine``).
 
     Returns
     -------
@@ -287,7 +296,16 @@ def ensemble_spec(base, seeds, sweeps=(), analysis=None, member_reports=True):
     if not seeds or len(set(seeds)) != len(seeds):
         raise InputError("needs at least one seed and no seed twice", "--seeds")
     analysis = dataclasses.asdict(analysis or AnalysisConfig())
-    return EnsembleSpec(to_dict(base), analysis, seeds, tuple(parsed), bool(member_reports))
+    return EnsembleSpec(to_dict(base), analysis, seeds, tuple(parsed), bool(member_reports),
+                        _engine_name(engine, "--engine"))
+
+
+def _engine_name(name, source):
+    from .dem.biaxial import ENGINES
+
+    if name not in ENGINES:
+        raise InputError(f"unknown engine {name!r} (known: {', '.join(ENGINES)})", source)
+    return str(name)
 
 
 def read_spec(ens_dir):
@@ -323,12 +341,14 @@ def read_spec(ens_dir):
         sweeps = tuple((k, tuple(v)) for k, v in head.get("sweeps", {}).items())
         seeds = tuple(int(s) for s in head["seeds"])
         reports = bool(head.get("member_reports", True))
+        engine = head.get("engine", "builtin")
     except (OSError, KeyError, TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"is not an ensemble file ({exc})", path) from None
     # through the configuration's own reader, so that values compare as a new spec's
     base = to_dict(replace_values(DEMConfig(), data, source=str(path)))
     ana = dataclasses.asdict(replace_analysis(AnalysisConfig(), ana, source=str(path)))
-    return EnsembleSpec(base, ana, seeds, sweeps, reports)
+    return EnsembleSpec(base, ana, seeds, sweeps, reports,
+                        _engine_name(engine, f"{path}: ensemble.engine"))
 
 
 @dataclass
@@ -401,6 +421,8 @@ def _difference(old, new):
         def show(s):
             return "; ".join(f"{k}={','.join(map(_text, v))}" for k, v in s) or "none"
         return f"sweeps {show(new.sweeps)} here, {show(old.sweeps)} in it"
+    if old.engine != new.engine:
+        return f"engine {new.engine} here, {old.engine} in it"
     if old.member_reports != new.member_reports:
         return f"member reports {new.member_reports} here, {old.member_reports} in it"
     both = ({**old.base, "analysis": old.analysis}, {**new.base, "analysis": new.analysis})
@@ -431,8 +453,13 @@ def _set_threads(threads):
     numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
 
 
-def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysis_jobs):
-    """Run one member to its report (worker side): ``(name, status, reason, info)``."""
+def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysis_jobs,
+                 engine="builtin", ranks=None):
+    """Run one member to its report (worker side): ``(name, status, reason, info)``.
+
+    On LAMMPS with ``ranks``, the member's simulation runs first as its own ``mesoloop
+    simulate`` under ``mpiexec -n ranks`` (:func:`_simulate_under_mpi`), then its analysis
+    here."""
     from .config import AnalysisConfig, DEMConfig, replace_analysis, replace_values
     from .pipeline import run_study
 
@@ -448,8 +475,13 @@ def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysi
     try:
         config = None if resume else replace_values(DEMConfig(), config_dict, source=name)
         analysis = replace_analysis(AnalysisConfig(), analysis_dict, source=name)
+        if ranks:
+            done = _simulate_under_mpi(run, config, resume, ranks)
+            if done[0] != "finished":
+                return (name, *done, {"wall_time_s": round(time.perf_counter() - t0, 3)})
+            config, resume = None, True
         res = run_study(config, run, resume=resume, analysis=analysis, jobs=analysis_jobs,
-                        progress=False, report=report)
+                        progress=False, report=report, engine=None if resume else engine)
     except (InputError, BlowUpError) as exc:
         return name, "failed", " ".join(str(exc).split()), {
             "wall_time_s": round(time.perf_counter() - t0, 3)}
@@ -457,6 +489,39 @@ def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysi
     if sim.status != "finished":
         return name, sim.status, None, {}
     return name, "finished", None, _member_info(run, time.perf_counter() - t0)
+
+
+def _simulate_under_mpi(run, config, resume, ranks):
+    """A member's simulation on LAMMPS on ``ranks`` MPI ranks: ``mesoloop simulate`` under
+    the mpich wheel's ``mpiexec``. Returns ``(status, reason)``: ``("finished", None)``,
+    ``("failed", its one-line message)`` or ``("interrupted", None)``."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from .config import to_toml
+    from .dem.lammps import mpiexec_command
+
+    with tempfile.TemporaryDirectory(prefix=".mpi-", dir=run.parent) as tmp:
+        if resume:
+            args = ["--resume", str(run)]
+        else:
+            cfg = Path(tmp) / "config.toml"
+            cfg.write_text(to_toml(config))
+            args = ["--config", str(cfg), "-o", str(run)]
+        # -P: the folder the worker is in is not put on sys.path (a lammps.py there would
+        # shadow the lammps module)
+        cmd = mpiexec_command(ranks, [sys.executable, "-P", "-m", "mesoloop", "simulate",
+                                      "--engine", "lammps", "--no-progress", *args])
+        out = subprocess.run(cmd, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    if out.returncode == 0:
+        return "finished", None
+    if out.returncode in (130, 143, -2, -15):
+        return "interrupted", None
+    lines = [ln.strip() for ln in out.stderr.splitlines() if ln.strip()]
+    said = [ln for ln in lines if ln.startswith("mesoloop:")]
+    reason = (said or lines or [f"exit code {out.returncode}"])[-1]
+    return "failed", reason.removeprefix("mesoloop:").strip()
 
 
 def _member_info(run, wall=None):
@@ -527,7 +592,7 @@ def _threads_for(jobs):
     return max(1, default_jobs() // max(1, jobs))
 
 
-def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
+def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, ranks=None, progress=False,
                  retry_failed=False, aggregate_only=False, echo=None):
     """Run every member of an ensemble to its report, then aggregate.
 
@@ -545,6 +610,10 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
         Send the members to this ``dask.distributed`` scheduler instead; its workers must
         see ``ens_dir`` on a shared file system. Each member then runs its analysis in
         the worker's process; size the workers' threads with ``NUMBA_NUM_THREADS``.
+    ranks : int, optional
+        With ``spec.engine == "lammps"``: each member's simulation runs on this many MPI
+        ranks (``mpiexec -n ranks``, launched where the member runs: ``jobs`` members use
+        ``jobs * ranks`` cores), its analysis then in the member's process.
     progress : bool
         One bar for the members on stderr (done / total, the members running); the
         members' own bars are off.
@@ -576,6 +645,8 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
     jobs = int(jobs)
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", "--jobs")
+    if ranks is not None and (int(ranks) != ranks or ranks < 1):
+        raise InputError(f"must be a positive integer, got {ranks!r}", "--ranks")
     toml_path = ens / ENSEMBLE_FILE
     with rundir.RunLock(ens, "ensemble"):
         if toml_path.is_file():
@@ -595,6 +666,13 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
                 raise InputError(f"is not empty ({', '.join(others[:3])}) and holds no "
                                  "ensemble; an ensemble needs a new or empty folder", ens)
             write_bytes(toml_path, spec.to_toml().encode(), durable=True)
+        if ranks is not None:
+            if spec.engine != "lammps":
+                raise InputError("MPI ranks are for the LAMMPS engine; add --engine lammps",
+                                 "--ranks")
+            from .dem.lammps import mpiexec_command
+
+            mpiexec_command(ranks, [])  # no mpiexec: said once, before any member
         members = members_of(spec)
         (ens / MEMBERS_DIR).mkdir(exist_ok=True)
         old_status = {}
@@ -648,7 +726,8 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, progress=False,
             bar.set_postfix_str(_running_text(left[:jobs]))
 
         tasks = [(str(ens), m.name, _dict(m.config), dataclasses.asdict(m.analysis),
-                  spec.member_reports, threads, analysis_jobs) for m in todo]
+                  spec.member_reports, threads, analysis_jobs, spec.engine, ranks)
+                 for m in todo]
         if aggregate_only:
             tasks = []
         try:

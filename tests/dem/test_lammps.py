@@ -450,6 +450,7 @@ def test_cli_run_stops_and_resumes_on_other_numbers_of_ranks(tmp_path):
     assert (run / rundir.CHECKPOINT).read_bytes() == before
     sim = json.loads((run / rundir.SIMULATION_META).read_text())
     assert sim["status"] == "finished" and sim["engine"] == "lammps"
+    assert sim["ranks"] == [1, 2, 1]  # the ranks of each session, in order
     assert sim["steps"]["total"] > 25000 and sim["steps"]["growth"] > 8000
     import pandas as pd
     history = pd.read_csv(run / rundir.HISTORY)

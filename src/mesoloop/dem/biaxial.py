@@ -338,6 +338,10 @@ class _Driver:
         self.phase_wall = np.zeros(3)
         # what threads = "auto" chose in the earlier sessions (DEMSystem.thread_choices)
         self.threads_before = None
+        # the MPI ranks of the earlier sessions that ran steps (LAMMPS), and whether this
+        # session ran any
+        self.ranks_before = []
+        self.ran = False
         # the isotropic stage's relaxation after the growth (resolved: never "auto" here)
         self.fire = config.protocol.isotropic_relaxation == "fire"
 
@@ -375,6 +379,9 @@ class _Driver:
         threads = self.thread_choices()
         if threads is not None:
             st["d_threads"] = np.frombuffer(json.dumps(threads).encode(), np.uint8)
+        ranks = self.ranks_record()
+        if ranks is not None:
+            st["d_ranks"] = np.array(ranks, np.int64)
         if self.writes:
             _io.write_npz(self.run_dir / rundir.CHECKPOINT, st, durable=True)
         self.checkpoint_step = self.system.step_count
@@ -416,6 +423,8 @@ class _Driver:
         if "d_phase_steps" in st:
             self.phase_steps = np.array(st["d_phase_steps"], np.int64)
             self.phase_wall = np.array(st["d_phase_wall"], np.float64)
+        if "d_ranks" in st:
+            self.ranks_before = [int(r) for r in st["d_ranks"]]
         if "d_threads" in st:
             self.threads_before = json.loads(np.asarray(st["d_threads"]).tobytes().decode())
 
@@ -432,6 +441,17 @@ class _Driver:
         choices = getattr(self.system, "thread_choices", None)
         return self.threads_before if choices is None else choices(self.threads_before)
 
+    def ranks_record(self):
+        """The MPI ranks of each session that ran steps, in order, a repeat counted once
+        (``[2]``, ``[1, 2, 1]``); None for an engine without ranks."""
+        n = getattr(self.system, "n_ranks", None)
+        if n is None:
+            return None
+        ranks = list(self.ranks_before)
+        if self.ran and (not ranks or ranks[-1] != int(n)):
+            ranks.append(int(n))
+        return ranks
+
     def write_meta(self, status):
         """``simulation.json``: the status, the steps and seconds of each stage, and what
         ``threads = "auto"`` chose (threads or one core) and when, where it chose."""
@@ -439,6 +459,7 @@ class _Driver:
             return
         phases = rundir.DEM_PHASES
         threads = self.thread_choices()
+        ranks = self.ranks_record()
         _io.write_json(self.run_dir / rundir.SIMULATION_META, {
             "status": status, "engine": self.engine_name,
             "isotropic_relaxation": self.config.protocol.isotropic_relaxation,
@@ -447,6 +468,7 @@ class _Driver:
             "wall_time_s": {**dict(zip(phases, self.phase_wall.round(3).tolist())),
                             "total": round(float(self.phase_wall.sum()), 3)},
             **({} if threads is None else {"threads": threads}),
+            **({} if ranks is None else {"ranks": ranks}),
             "provenance": _io.provenance(engine=self.engine_name)}, durable=True)
 
     # ----------------------------------------------------------- records
@@ -815,6 +837,7 @@ def _loop(driver, config, max_steps, flag, bar):
         phase, k0, t0 = driver.phase(), sysm.step_count, time.perf_counter()
         stage = driver.stage
         _chunk(driver, phase, p, c, budget, bar)
+        driver.ran = driver.ran or sysm.step_count > k0
         driver.phase_steps[phase] += sysm.step_count - k0
         driver.phase_wall[phase] += time.perf_counter() - t0
         if driver.stage != stage:
