@@ -9,7 +9,10 @@ warm-up member first compiles (or loads) the numba kernels, so that neither timi
 for it. The two ensembles' results are compared byte for byte as well.
 
 The ratio is bounded by the cores that are free: on a machine shared with other work it
-says less than on an idle one (say so with the numbers).
+says less than on an idle one (say so with the numbers). It is bounded too by what two
+busy cores give together on this machine (virtual cores share their host's caches, memory
+and clock): the same CPU-bound loop run twice one after the other and then in two processes
+at once gives that ceiling, printed beside the ratio.
 """
 
 import argparse
@@ -35,6 +38,21 @@ def ensemble(out, jobs, seeds, sets):
     return time.perf_counter() - t0
 
 
+BUSY = "x = 0\nfor i in range(25_000_000):\n    x += i\n"
+
+
+def ceiling():
+    """Two processes at once against the same two one after the other (a CPU-bound loop)."""
+    def timed(n_at_once):
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(n_at_once)]
+        for p in procs:
+            p.wait()
+        return time.perf_counter() - t0
+    one_after_other = timed(1) + timed(1)
+    return one_after_other / timed(2)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4)
@@ -53,6 +71,9 @@ def main():
     same = all((root / "jobs1" / f).read_bytes() == (root / "jobs2" / f).read_bytes()
                for f in RESULTS)
     print(f"ratio jobs1 / jobs2: {t1 / t2:.2f}x; results byte-identical: {same}")
+    c = ceiling()
+    print(f"this machine's ceiling (a CPU-bound loop, 2 processes at once against one after "
+          f"the other): {c:.2f}x; the ensemble reaches {t1 / t2 / c:.0%} of it")
     print(f"load average after: {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 

@@ -81,3 +81,28 @@ def test_unreachable_scheduler_is_one_error(serial):
 
     with pytest.raises(InputError, match="cannot reach the dask scheduler"):
         analyse_run(serial, dask="tcp://127.0.0.1:9")
+
+
+def _numba_threads():
+    import numba
+
+    return numba.get_num_threads(), numba.threading_layer()
+
+
+def test_each_worker_gets_its_share_of_the_cores():
+    from mesoloop._parallel import default_jobs, map_tasks
+    from mesoloop._threads import PRIORITY
+
+    got = {}
+    map_tasks(_numba_threads, [()] * 2, got.__setitem__, jobs=2)
+    # 2 workers: half the cores each (at least one), and the threads on mesoloop's layer
+    # (where OpenMP loads, it; TBB else), not numba's default TBB first
+    assert sorted(got) == [0, 1]
+    for threads, layer in got.values():
+        assert threads == max(1, default_jobs() // 2)
+        assert layer in PRIORITY
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+    except ImportError:
+        return
+    assert {layer for _, layer in got.values()} == {"omp"}

@@ -9,7 +9,7 @@ writes (the outputs are then the same bytes whatever the parallelism).
 
 import os
 
-__all__ = ["default_jobs", "map_tasks"]
+__all__ = ["default_jobs", "map_tasks", "share_cores"]
 
 
 def default_jobs():
@@ -61,7 +61,12 @@ def map_tasks(func, tasks, collect, *, jobs=1, dask=None):
     # spawn: a forked child of a process whose numba threads already ran (the simulation
     # before the analysis in 'mesoloop run') can hang; spawned workers start clean
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=ctx) as pool:
+    workers = min(jobs, len(tasks))
+    # each worker's numba threads get its share of the cores: N workers of all the cores'
+    # threads each would put N threads on every core in the threaded kernels
+    share = max(1, default_jobs() // workers)
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                initializer=share_cores, initargs=(share,)) as pool:
         futures = {pool.submit(func, *task): k for k, task in enumerate(tasks)}
         try:
             for fut in cf.as_completed(futures):
@@ -71,6 +76,27 @@ def map_tasks(func, tasks, collect, *, jobs=1, dask=None):
                 fut.cancel()
             raise
     return None
+
+
+def share_cores(threads):
+    """This process's numba threads: its share of the cores, ``threads`` at most.
+
+    numba's threads start here (``numba.set_num_threads`` starts them), so on OpenMP and
+    waiting passively first (:func:`mesoloop._threads.prefer_openmp`).
+
+    Parameters
+    ----------
+    threads : int or None
+        The most threads the threaded kernels use in this process (None: all numba has).
+    """
+    if not threads:
+        return
+    import numba
+
+    from ._threads import prefer_openmp
+
+    prefer_openmp()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
 
 
 def _with_dask(func, tasks, collect, address):

@@ -444,15 +444,6 @@ def _seeds_text(seeds):
 # running the members
 # ---------------------------------------------------------------------------------------
 
-def _set_threads(threads):
-    """numba's threads in this process (a member's engine), within what numba started."""
-    if not threads:
-        return
-    import numba
-
-    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-
-
 def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysis_jobs,
                  engine="builtin", ranks=None):
     """Run one member to its report (worker side): ``(name, status, reason, info)``.
@@ -460,11 +451,12 @@ def _member_task(ens, name, config_dict, analysis_dict, report, threads, analysi
     On LAMMPS with ``ranks``, the member's simulation runs first as its own ``mesoloop
     simulate`` under ``mpiexec -n ranks`` (:func:`_simulate_under_mpi`), then its analysis
     here."""
+    from ._parallel import share_cores
     from .config import AnalysisConfig, DEMConfig, replace_analysis, replace_values
     from .pipeline import run_study
 
     t0 = time.perf_counter()
-    _set_threads(threads)
+    share_cores(threads)
     run = Path(ens) / MEMBERS_DIR / name
     resume = (run / rundir.CHECKPOINT).is_file() and (run / rundir.CONFIG).is_file()
     if run.is_dir() and not resume:
