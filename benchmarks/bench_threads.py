@@ -94,6 +94,9 @@ def main():
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--contacts", type=int, default=300_000)
+    ap.add_argument("--only", choices=("free", "busy"), default=None,
+                    help="Time one half only (e.g. the free half under `chrt -f 10` where "
+                         "other work on the machine cannot be stopped).")
     args = ap.parse_args()
     _threads.prefer_openmp()
     print(f"{os.cpu_count()} cores, numba {numba.__version__}, "
@@ -107,7 +110,8 @@ def main():
     print(f"dense packing of {s.n} disks and a network of {len(e)} contacts in "
           f"{time.perf_counter() - t:.0f} s; {numba.threading_layer()} threads")
     results = {}
-    for busy in (False, True):
+    halves = {None: (False, True), "free": (False,), "busy": (True,)}[args.only]
+    for busy in halves:
         proc = None
         if busy:
             proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])

@@ -7,31 +7,37 @@ steps/s on OpenMP against 511 on TBB (10,000 disks), and TBB's workers once fell
 steps/s after contention and spun at exit; so mesoloop puts OpenMP first, before TBB (numba
 falls back to the next layer where one is missing).
 
-OpenMP's threads spin at each barrier before they sleep (GNU libgomp: about 300,000 turns).
-A DEM step holds two barriers and lasts half a millisecond at 10,000 disks, so on a busy
+OpenMP's threads spin at each barrier before they sleep (GNU libgomp: 300,000 turns). A
+DEM step holds two barriers and lasts half a millisecond at 10,000 disks, so on a busy
 machine the spinning threads took the cores from the thread doing the work: with one busy
 process beside it the threaded engine ran at 0.14x one core (12.5 s against 1.8 s for
-2,000 steps), with the threads waiting passively at 0.9x, and on free cores passively at
-the same 1.85x as spinning. So the threads are started waiting passively
-(``OMP_WAIT_POLICY=PASSIVE`` while they start; libgomp reads it then), unless the user set
-a policy. Even so two threads on a core shared with another process lose to one thread;
+2,000 steps), 0.37x with 10,000 turns; waiting passively (no spin) it ran at 0.9x, but on
+free cores at 1.65-1.75x instead of 1.9x (the sleeping threads wake late for the next
+region). So the threads are started waiting passively after 1,000 turns
+(``OMP_WAIT_POLICY=PASSIVE`` and ``GOMP_SPINCOUNT=1000`` while they start; libgomp reads
+them then): 1.9-2.0x on free cores, about 0.9x beside a busy process, unless the user set
+either. Two threads on a core shared with another process still lose to one thread:
 :class:`ThreadChooser` measures and takes the faster.
 
 Nothing is changed on import: :func:`prefer_openmp` is called by the code about to run
 threaded kernels (the DEM engine, :func:`mesoloop.network.find_loops` and the crossing tests
 of :mod:`mesoloop.network.planarity`; the image kernels are serial), and a user's own choice
-(``NUMBA_THREADING_LAYER``, ``NUMBA_THREADING_LAYER_PRIORITY``, ``OMP_WAIT_POLICY``, or the
-same set in ``numba.config`` before) wins.
+(``NUMBA_THREADING_LAYER``, ``NUMBA_THREADING_LAYER_PRIORITY``, ``OMP_WAIT_POLICY``,
+``GOMP_SPINCOUNT``, or the same set in ``numba.config`` before) wins.
 """
 
 import os
 
-__all__ = ["prefer_openmp", "PRIORITY", "WAIT_POLICY", "ThreadChooser"]
+__all__ = ["prefer_openmp", "PRIORITY", "WAIT_POLICY", "SPIN_COUNT", "ThreadChooser"]
 
 #: The order mesoloop asks for.
 PRIORITY = ("omp", "tbb", "workqueue")
-#: OpenMP's wait policy the threads start with, unless ``OMP_WAIT_POLICY`` is set.
+#: OpenMP's wait policy the threads start with, unless ``OMP_WAIT_POLICY`` or
+#: ``GOMP_SPINCOUNT`` is set,
 WAIT_POLICY = "PASSIVE"
+#: after spinning this many turns at a barrier (GNU libgomp's ``GOMP_SPINCOUNT``; its
+#: default 300,000, ``PASSIVE`` alone 0).
+SPIN_COUNT = 1000
 # numba's own default order: a priority other than this one was set by the user
 _NUMBA_DEFAULT = ("tbb", "omp", "workqueue")
 
@@ -48,8 +54,9 @@ def prefer_openmp():
     The priority is left alone when ``NUMBA_THREADING_LAYER`` or
     ``NUMBA_THREADING_LAYER_PRIORITY`` is in the environment or ``numba.config`` holds a
     layer or a priority other than numba's defaults. The threads are then started with
-    ``OMP_WAIT_POLICY`` set to :data:`WAIT_POLICY`, unless the environment has one; the
-    environment is given back as it was once they run. Nothing is done when numba's
+    ``OMP_WAIT_POLICY`` set to :data:`WAIT_POLICY` and ``GOMP_SPINCOUNT`` to
+    :data:`SPIN_COUNT`, unless the environment has either; the environment is given back
+    as it was once they run. Nothing is done when numba's
     threads are already running (the layer and the policy are then fixed for the process).
 
     Returns
@@ -77,15 +84,17 @@ def prefer_openmp():
 
 
 def _start_passive(parallel):
-    """Start numba's threads with OpenMP's passive wait, unless the user set a policy."""
+    """Start numba's threads with OpenMP's passive wait after a short spin, unless the user
+    set a policy."""
     launch = getattr(parallel, "_launch_threads", None)
-    if launch is None or "OMP_WAIT_POLICY" in os.environ:
+    if launch is None or "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ:
         return  # numba starts them itself at the first threaded kernel
     os.environ["OMP_WAIT_POLICY"] = WAIT_POLICY
+    os.environ["GOMP_SPINCOUNT"] = str(SPIN_COUNT)
     try:
         launch()
     finally:
-        del os.environ["OMP_WAIT_POLICY"]
+        del os.environ["OMP_WAIT_POLICY"], os.environ["GOMP_SPINCOUNT"]
 
 
 class ThreadChooser:

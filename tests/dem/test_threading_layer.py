@@ -78,10 +78,11 @@ def fresh(monkeypatch):
     monkeypatch.delenv("NUMBA_THREADING_LAYER", raising=False)
     monkeypatch.delenv("NUMBA_THREADING_LAYER_PRIORITY", raising=False)
     monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    monkeypatch.delenv("GOMP_SPINCOUNT", raising=False)
     # the threads of this process run already: a launch records the policy it would start
     config.launched = []
-    monkeypatch.setattr(parallel, "_launch_threads",
-                        lambda: config.launched.append(os.environ.get("OMP_WAIT_POLICY")))
+    monkeypatch.setattr(parallel, "_launch_threads", lambda: config.launched.append(
+        (os.environ.get("OMP_WAIT_POLICY"), os.environ.get("GOMP_SPINCOUNT"))))
     yield config
     del config.launched
 
@@ -117,30 +118,36 @@ def test_a_user_setting_wins(fresh, monkeypatch, user):
 
 def test_the_threads_start_waiting_passively_and_the_environment_is_given_back(fresh):
     _threads.prefer_openmp()
-    assert fresh.launched == ["PASSIVE"]
-    assert "OMP_WAIT_POLICY" not in os.environ
+    assert fresh.launched == [("PASSIVE", "1000")]
+    assert "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ
 
 
-def test_a_users_wait_policy_wins(fresh, monkeypatch):
-    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+@pytest.mark.parametrize("name, value", [("OMP_WAIT_POLICY", "ACTIVE"),
+                                         ("GOMP_SPINCOUNT", "50")])
+def test_a_users_wait_policy_wins(fresh, monkeypatch, name, value):
+    monkeypatch.setenv(name, value)
     _threads.prefer_openmp()
     # not started here: numba starts them at its first threaded kernel, with the user's
-    assert fresh.launched == [] and os.environ["OMP_WAIT_POLICY"] == "ACTIVE"
+    assert fresh.launched == [] and os.environ[name] == value
+    assert {"OMP_WAIT_POLICY", "GOMP_SPINCOUNT"} & set(os.environ) == {name}
 
 
 @pytest.mark.skipif(not _openmp_loads(), reason="numba's OpenMP layer does not load here")
 def test_a_python_run_gets_openmp_threads_that_wait_passively():
     # libgomp prints the settings it started with where OMP_DISPLAY_ENV is set
-    script = RUN + "print('policy' if 'OMP_WAIT_POLICY' in os.environ else 'none')\n"
+    script = RUN + ("print('policy' if {'OMP_WAIT_POLICY', 'GOMP_SPINCOUNT'} & set(os.environ)"
+                    " else 'none')\n")
     for policy, seen in [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")]:
-        environ = {k: v for k, v in os.environ.items()
-                   if not k.startswith("NUMBA_THREADING") and k != "OMP_WAIT_POLICY"}
-        environ["OMP_DISPLAY_ENV"] = "true"
+        environ = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")
+                   and k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+        environ["OMP_DISPLAY_ENV"] = "verbose"
         if policy:
             environ["OMP_WAIT_POLICY"] = policy
         out = subprocess.run([sys.executable, "-c", script, ""], env=environ,
                              capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr
         assert f"OMP_WAIT_POLICY = '{seen}'" in out.stderr
+        if policy is None:
+            assert "GOMP_SPINCOUNT = '1000'" in out.stderr
         # the environment given back: only the user's own policy remains
         assert out.stdout.split()[-1] == ("policy" if policy else "none")
