@@ -10,7 +10,7 @@ writes (the outputs are then the same bytes whatever the parallelism).
 import importlib
 import os
 
-__all__ = ["default_jobs", "map_tasks"]
+__all__ = ["default_jobs", "map_tasks", "share_cores"]
 
 
 def default_jobs():
@@ -70,7 +70,11 @@ def map_tasks(func, tasks, collect, *, jobs=1, dask=None, first_here=False):
     ctx = mp.get_context("spawn")
     first = 1 if first_here else 0
     workers = min(jobs, len(tasks) - first)
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    # each worker's numba threads get its share of the cores: N workers of all the cores'
+    # threads each would put N threads on every core in the threaded kernels
+    share = max(1, default_jobs() // workers)
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                initializer=share_cores, initargs=(share,)) as pool:
         if first:
             for _ in range(workers):  # start the workers: they import while this runs
                 pool.submit(importlib.import_module, func.__module__)
@@ -84,6 +88,27 @@ def map_tasks(func, tasks, collect, *, jobs=1, dask=None, first_here=False):
                 fut.cancel()
             raise
     return None
+
+
+def share_cores(threads):
+    """This process's numba threads: its share of the cores, ``threads`` at most.
+
+    numba's threads start here (``numba.set_num_threads`` starts them), so on OpenMP and
+    waiting passively first (:func:`mesoloop._threads.prefer_openmp`).
+
+    Parameters
+    ----------
+    threads : int or None
+        The most threads the threaded kernels use in this process (None: all numba has).
+    """
+    if not threads:
+        return
+    import numba
+
+    from ._threads import prefer_openmp
+
+    prefer_openmp()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
 
 
 def _with_dask(func, tasks, collect, address):
