@@ -46,8 +46,10 @@ def _simplify(pts, anchors, tol, keep, stack):
     """Indices of the Douglas-Peucker vertices of the closed chain ``pts`` through anchors."""
     n = len(pts)
     keep[:n] = False
-    xr = pts[:, 0]
-    xc = pts[:, 1]
+    # contiguous copies: the columns of pts are strided views, and a kernel called with
+    # both layouts (here and with the rolled copies below) compiles twice
+    xr = np.ascontiguousarray(pts[:, 0])
+    xc = np.ascontiguousarray(pts[:, 1])
     m = len(anchors)
     for k in range(m):
         a = anchors[k]
