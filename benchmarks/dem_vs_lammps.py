@@ -22,6 +22,21 @@ so and exits with status 2. What it does:
 
 Nothing is asserted; the machine may be shared, so the load average is printed.
 
+``--scaling [--particles 10000 100000] [--steps 1000] [--ranks 1 2] [--repeat 2]`` instead
+times, for each size, the LAMMPS engine (biaxial settings as above, the servo inside LAMMPS)
+against a plain LAMMPS input of the same model (:func:`plain_commands`: the same pair style
+and coefficients, ``nve/sphere``, ``enforce2d``, ``damping/cundall``, two static ``fix
+wall/gran`` plane pairs, LAMMPS's default neighbour and sorting settings, the same skin and
+step), each on every number of ``--ranks`` under the mpich wheel's mpiexec, one after the
+other, ``--repeat`` times in turn (so that a change of the load hits both alike). Every run
+prints LAMMPS's own timing breakdown (Pair, Neigh, Comm, Modify, Other: min/avg/max over the
+ranks) and its atom, ghost-atom and neighbour counts per rank; the JSON's ``engine_over_plain``
+is the engine's rate over the plain input's on 1 rank, ``two_over_one`` the engine's 2-rank
+rate over its 1-rank one. Sizes above ``--base`` disks (10,000) are tiles of the dense packing
+of ``--base`` disks (the copies side by side; a dense packing of 100,000 disks of its own takes
+the built-in engine ten times as long as one of 10,000). ``--sort-check`` adds the engine with LAMMPS's
+atom sorting on (``atom_modify sort 1000``) on 1 rank.
+
 ``--validate [--velocity V] [--packing NPZ] [--plot PNG]`` instead runs both engines from one
 isotropic packing of ``--particles`` disks through the biaxial loading to ``--strain``
 (top wall at ``V`` m/s, default the paper's 0.05), the built-in engine a second time from
@@ -74,6 +89,215 @@ def lammps_rate(path, steps):
         return timed(e, steps), e.n_ranks
     finally:
         e.close()
+
+
+def tiled_packing(n, base, path):
+    """``n`` disks as copies of the dense packing of ``base`` disks, side by side in a grid.
+
+    The copies' walls are taken away: disks that leaned on a wall lean on the next copy's
+    disks (the overlaps at the seams are the walls' own, about 2e-7 m here). The grid of
+    n / base copies whose shape is nearest the base packing's is chosen.
+    """
+    copies = int(round(n / base))
+    if copies * base != n:
+        raise SystemExit(f"--particles {n} is not a multiple of --base {base}")
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_dem import dense_packing
+    s = dense_packing(base)
+    w = s.walls
+    width, height = w[1] - w[0], w[3] - w[2]
+    grids = [(nx, copies // nx) for nx in range(1, copies + 1) if copies % nx == 0]
+    nx, ny = min(grids, key=lambda g: abs(np.log(g[1] * height / (g[0] * width))
+                                          - np.log(height / width)))
+    pos = np.concatenate([s.position + [i * width, j * height]
+                          for j in range(ny) for i in range(nx)])
+    rad = np.tile(s.radius, copies)
+    walls = np.array([w[0], w[0] + nx * width, w[2], w[2] + ny * height])
+    np.savez(path, position=pos, radius=rad, walls=walls, dt=s.dt)
+
+
+def plain_commands(d):
+    """A plain LAMMPS input of the model, as a user would write it (the atoms come after).
+
+    The same contact law and coefficients as the engine (constant kn), the same masses, skin
+    and time step, ``damping/cundall``; the walls as two static ``fix wall/gran`` plane
+    pairs (``fix wall/gran`` takes no moving plane: its ``wiggle`` and ``shear`` are the only
+    motions); LAMMPS's default neighbour settings and atom sorting.
+    """
+    from mesoloop.dem.engine import check_parameters
+    from mesoloop.dem.interface import EngineParameters
+    rad, w = d["radius"], [float(x) for x in d["walls"]]
+    prm = EngineParameters.given(None, dt=float(d["dt"]), **OPTIONS)
+    _, _, skin = check_parameters(rad, prm, source="plain")
+    width, height = w[1] - w[0], w[3] - w[2]
+    margin = max(0.5 * max(width, height), 20.0 * float(rad.max()))
+    box = [float(x) for x in (w[0] - margin, w[1] + margin, w[2] - margin, w[3] + margin)]
+    kn, ks = KN, KN / OPTIONS["stiffness_ratio"]
+    mu = OPTIONS["friction"]
+    wall = (f"wall/gran granular hooke {kn!r} 0.0 tangential linear_history {ks!r} 0.0 0.0 "
+            "damping velocity")
+    head = ["units si", "dimension 2", "atom_style sphere", "atom_modify map array",
+            "boundary f f p", "newton on",
+            f"region box block {box[0]!r} {box[1]!r} {box[2]!r} {box[3]!r} -0.5 0.5 units box",
+            "create_box 1 box"]
+    model = ["pair_style granular",
+             f"pair_coeff * * hooke {kn!r} 0.0 tangential linear_history {ks!r} 0.0 {mu!r} "
+             "damping velocity",
+             "comm_modify vel yes", f"neighbor {skin!r} bin", f"timestep {float(d['dt'])!r}",
+             "fix 1 all nve/sphere disc", "fix 2 all enforce2d",
+             f"fix 3 all {wall} xplane {w[0]!r} {w[1]!r}",
+             f"fix 4 all {wall} yplane {w[2]!r} {w[3]!r}",
+             f"fix 5 all damping/cundall {OPTIONS['damping']!r} {OPTIONS['damping']!r}"]
+    return head, model
+
+
+def _plain(d, comm):
+    """The plain input in a LAMMPS instance of its own, the disks of ``d`` in it."""
+    from mesoloop.dem import _mpi
+    lammps, _ = _mpi.load()
+    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"], comm=comm)
+    head, model = plain_commands(d)
+    lmp.commands_list(head)
+    n = d["radius"].size
+    x3 = np.zeros((n, 3))
+    x3[:, :2] = d["position"]
+    lmp.create_atoms(n, list(range(1, n + 1)), [1] * n, x3.ravel().tolist())
+    mass = OPTIONS["density"] * np.pi * d["radius"] ** 2 * OPTIONS["thickness"]
+    for name, values in (("radius", d["radius"]), ("rmass", mass)):
+        lmp.scatter_atoms(name, 1, 1, np.ctypeslib.as_ctypes(np.ascontiguousarray(values)))
+    lmp.commands_list(model)
+    return lmp
+
+
+def parse_breakdown(text):
+    """LAMMPS's timing breakdown and per-rank counts from a log (the last run's).
+
+    Returns a dict: ``loop`` (s), for each of Pair, Neigh, Comm, Output, Modify, Other a list
+    [min, avg, max, % of the loop] (s), and ``Nlocal``, ``Nghost``, ``Neighs`` as [ave, max,
+    min] per rank.
+    """
+    out = {}
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("Loop time of"):
+            out = {"loop": float(line.split()[3])}
+        parts = [p.strip() for p in line.split("|")]
+        if len(parts) == 6 and parts[0] in ("Pair", "Neigh", "Comm", "Output", "Modify",
+                                            "Other"):
+            vals = [float(p) if p else None for p in parts[1:]]
+            # the Other row has the average only
+            out[parts[0]] = [vals[0] if vals[0] is not None else vals[1], vals[1],
+                             vals[2] if vals[2] is not None else vals[1], vals[4]]
+        for key in ("Nlocal", "Nghost", "Neighs"):
+            if line.startswith(key + ":"):
+                f = line.split()
+                out[key] = [float(f[1]), float(f[3]), float(f[5])]
+    return out
+
+
+def scaling_worker(path, model, steps, log, sort_every=0):
+    """``--worker --model``: one timed run on the ranks of this mpiexec; rank 0 prints JSON."""
+    from mpi4py import MPI
+    comm = MPI.COMM_WORLD
+    d = np.load(path)
+    if model == "plain":
+        lmp = _plain(d, comm)
+        lmp.command("run 200 post no")
+        lmp.command(f"log {log}")
+        comm.Barrier()
+        t, c = time.perf_counter(), time.process_time()
+        lmp.command(f"run {steps} post yes")
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        lmp.close()
+    else:
+        from mesoloop.dem.lammps import LammpsEngine
+        e = LammpsEngine(d["position"], d["radius"], d["walls"], dt=float(d["dt"]), comm=comm,
+                         **OPTIONS)
+        if sort_every:
+            e._cmd(f"atom_modify sort {int(sort_every)} 0.0")
+        e.set_walls(*WALLS)
+        e.run(200)
+        e._cmd(f"log {log}")
+        e._post = "yes"
+        comm.Barrier()
+        t, c = time.perf_counter(), time.process_time()
+        e.run(steps)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        e.close()
+    wall = comm.allreduce(wall, op=MPI.MAX)
+    cpu = comm.allreduce(cpu, op=MPI.MAX)
+    if comm.Get_rank() == 0:
+        n = int(d["radius"].size)
+        with open(log) as fh:
+            breakdown = parse_breakdown(fh.read())
+        print(json.dumps({"rate": n * steps / wall, "cpu_rate": n * steps / cpu,
+                          "ranks": comm.Get_size(), "breakdown": breakdown}))
+
+
+def scaling(sizes, steps, ranks, repeat, base, sort_check):
+    """The engine and the plain input on each number of ``ranks``, for each size (see the
+    module notes); returns the JSON's dict."""
+    from mesoloop.dem.lammps import mpiexec_command
+    result = {"steps": steps, "sizes": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            path = os.path.join(tmp, f"packing{n}.npz")
+            t = time.perf_counter()
+            if n <= base:
+                packing(n, path)
+            else:
+                tiled_packing(n, base, path)
+            print(f"packing of {n} disks in {time.perf_counter() - t:.0f} s")
+            runs = [(m, r, 0) for r in ranks for m in ("plain", "engine")]
+            if sort_check:
+                runs.append(("engine", 1, 1000))
+            rates = {}
+            for k in range(repeat):
+                for model, r, sort_every in runs:
+                    log = os.path.join(tmp, "log.lammps")
+                    cmd = mpiexec_command(r, [sys.executable, os.path.abspath(__file__),
+                                              "--worker", path, "--model", model,
+                                              "--steps", str(steps), "--log", log,
+                                              "--sort-every", str(sort_every)])
+                    load = os.getloadavg()[0]
+                    res = subprocess.run(cmd, check=False, capture_output=True, text=True)
+                    if res.returncode != 0:
+                        raise SystemExit(f"{model} on {r} ranks failed:\n{res.stderr[-3000:]}")
+                    out = json.loads(res.stdout.strip().splitlines()[-1])
+                    out["load_before"] = load
+                    name = f"{model}{' sorted' if sort_every else ''}, {r} rank{'s' * (r > 1)}"
+                    rates.setdefault(name, []).append(out)
+                    b = out["breakdown"]
+                    parts = "  ".join(f"{s} {b[s][1]:.3g}/{b[s][2]:.3g}s {b[s][3]:.0f}%"
+                                      for s in ("Pair", "Neigh", "Comm", "Modify", "Other")
+                                      if s in b)
+                    print(f"  {n} disks, {name:24s} {out['rate']:10.4g} particle-steps/s "
+                          f"(load {load:.2f}); avg/max {parts}; per rank Nlocal "
+                          f"{b['Nlocal'][0]:.0f}, Nghost {b['Nghost'][0]:.0f} (max "
+                          f"{b['Nghost'][1]:.0f}), Neighs {b['Neighs'][0]:.0f}")
+            summary = {name: {"rate": float(np.mean([o["rate"] for o in v])),
+                              "rates": [o["rate"] for o in v],
+                              "cpu_rate": float(np.mean([o["cpu_rate"] for o in v])),
+                              "breakdown": v[-1]["breakdown"],
+                              "load_before": [o["load_before"] for o in v]}
+                       for name, v in rates.items()}
+            one, plain = summary["engine, 1 rank"]["rate"], summary["plain, 1 rank"]["rate"]
+            entry = {"runs": summary, "engine_over_plain": one / plain,
+                     "engine_over_plain_cpu": summary["engine, 1 rank"]["cpu_rate"]
+                     / summary["plain, 1 rank"]["cpu_rate"]}
+            if "engine, 2 ranks" in summary:
+                entry["two_over_one"] = summary["engine, 2 ranks"]["rate"] / one
+                entry["plain_two_over_one"] = summary["plain, 2 ranks"]["rate"] / plain
+            if sort_check:
+                entry["sorted_over_unsorted"] = summary["engine sorted, 1 rank"]["rate"] / one
+            print(f"  {n} disks: engine / plain on 1 rank {entry['engine_over_plain']:.3f} "
+                  f"(per CPU second {entry['engine_over_plain_cpu']:.3f})"
+                  + (f", engine 2 ranks / 1 rank {entry['two_over_one']:.3f} (plain "
+                     f"{entry['plain_two_over_one']:.3f})" if "two_over_one" in entry else "")
+                  + (f", sorted / unsorted {entry['sorted_over_unsorted']:.3f}"
+                     if sort_check else ""))
+            result["sizes"][str(n)] = entry
+    return result
 
 
 def isotropic_packing(n, path, seed=0):
@@ -268,6 +492,20 @@ def main():
     ap.add_argument("--velocity", type=float, default=0.05,
                     help="--validate: speed of the top wall, m/s (default 0.05, the paper's)")
     ap.add_argument("--plot", help="--validate: write a PNG of the curves there")
+    ap.add_argument("--scaling", action="store_true",
+                    help="instead: the engine against a plain LAMMPS input on 1 and 2 ranks, "
+                         "with LAMMPS's timing breakdown (sizes from --particles)")
+    ap.add_argument("--sizes", type=int, nargs="+", help="--scaling: the sizes (default: "
+                                                          "10000 100000)")
+    ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2], help="--scaling: ranks")
+    ap.add_argument("--repeat", type=int, default=2, help="--scaling: rounds of the runs")
+    ap.add_argument("--base", type=int, default=10_000,
+                    help="--scaling: larger sizes are tiles of a packing of this many disks")
+    ap.add_argument("--sort-check", action="store_true",
+                    help="--scaling: also the engine with LAMMPS's atom sorting on, 1 rank")
+    ap.add_argument("--model", help=argparse.SUPPRESS)
+    ap.add_argument("--log", help=argparse.SUPPRESS)
+    ap.add_argument("--sort-every", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--worker", metavar="NPZ", help=argparse.SUPPRESS)
     ap.add_argument("--curve", metavar="NPZ", help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
@@ -278,6 +516,19 @@ def main():
     if args.validate:
         print(json.dumps(validate(args.particles, args.strain, args.packing, args.velocity,
                                   not args.no_2rank, args.plot)))
+        return
+    if args.worker and args.model:
+        scaling_worker(args.worker, args.model, args.steps, args.log, args.sort_every)
+        return
+    if args.scaling:
+        load0 = os.getloadavg()
+        print(f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load average {load0[0]:.2f} "
+              f"{load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} cores")
+        res = scaling(args.sizes or [10_000, 100_000], args.steps, args.ranks, args.repeat,
+                      args.base, args.sort_check)
+        res["load_before"], res["load_after"] = load0[0], os.getloadavg()[0]
+        print(f"load average after {res['load_after']:.2f}")
+        print(json.dumps(res))
         return
     if args.worker:
         (rate, cpu), ranks = lammps_rate(args.worker, args.steps)

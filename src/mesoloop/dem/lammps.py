@@ -342,11 +342,15 @@ thickness
         # wall w sits at wall_origin[w] + wall_disp[w]: LAMMPS's internal variable mD<w>,
         # read back after each run, so that both sides hold the same bits
         self.wall_disp = np.zeros(4)
+        self.wall_servo_speeds = np.zeros((2, 4))
         self.stop_height = -1.0
         self.generation = 0
         self._lmp = None
         self._servo_fixes = []
         self._needs_init = True
+        # "yes": LAMMPS prints its timing breakdown after each run (to its log, if one is
+        # opened with the log command; benchmarks/dem_vs_lammps.py does)
+        self._post = "no"
 
     def agree(self, value):
         """``value`` as rank 0 has it, on every rank (see :meth:`Engine.agree`).
@@ -470,6 +474,10 @@ thickness
             lines += [f"variable {_DISP[w]} internal {_num(self.wall_disp[w])}",
                       f"variable {_VEL[w]} internal {_num(self.wall_velocity[w])}",
                       f"variable {_INT[w]} internal {_num(self.wall_integral_velocity[w])}",
+                      # the law's proportional speed and speed of the last update (kept: the
+                      # controllers add to them, so they are part of the state)
+                      f"variable mP{w} internal {_num(self.wall_servo_speeds[0, w])}",
+                      f"variable mU{w} internal {_num(self.wall_servo_speeds[1, w])}",
                       # the displacement at the current step: mD<w> holds that of the step
                       # mclk, the last one done; LAMMPS's setup (at step mclk) uses it as it
                       # is, a step (step mclk + 1) adds v dt, as mpos<w> will at its end
@@ -516,8 +524,11 @@ thickness
         At the end of a step, in this order: ``mclock`` sets ``mclk`` to the step; each
         moving wall's ``mpos<w>`` adds v dt to its displacement (kp = -1, alpha = 1, every
         step: tau = dt, so it adds dt * v, the built-in engine's ``coord += v * dt``); at
-        every ``servo_every``-th step ``mwf`` keeps the wall sums, ``mint<w>`` the integral
-        part's change and ``mvel<w>`` the velocity's change from the law. A controller holds
+        every ``servo_every``-th step ``mwf`` keeps the wall sums, and each servo wall's
+        ``mprop<w>``, ``mint<w>``, ``mspeed<w>``, ``mvel<w>`` take the law's proportional
+        speed, integral part, speed and capped velocity (each adds the change it makes to
+        what its variable held: exact where the two are within a factor 2, else to an ulp of
+        the larger). A controller holds
         its variable's value from its creation on, so the fixes are made again (and LAMMPS's
         full setup follows) whenever Python changes a velocity or an integral part.
         """
@@ -546,42 +557,50 @@ thickness
             fixes.append("mwf")
         height = f"(({_num(o[3])}+v_{_DISP[3]})-({_num(o[2])}+v_{_DISP[2]}))"
         width = f"(({_num(o[1])}+v_{_DISP[1]})-({_num(o[0])}+v_{_DISP[0]}))"
-        law = []
+        # LAMMPS parses a variable's formula at each evaluation, the ones it refers to as
+        # well: the law is cut into four steps, each kept by a controller, so that no part
+        # is evaluated twice (together 4 times fewer characters parsed than one formula):
+        # the proportional speed mP, the integral part mI, the speed mU, the velocity mV
+        law = {"prop": [], "int": [], "speed": [], "vel": []}
+        gain = _num(p["servo_gain"])
         for w in servo:
             length = height if w < 2 else width
             # the force on the wall: -(sum f . n_out); n_out is -x, +x, -y, +y
             force = f"f_mwf[{2 * w + 2}]" if w in (0, 2) else f"-f_mwf[{2 * w + 2}]"
-            gain = _num(p["servo_gain"])
+            count = f"f_mwf[{2 * w + 1}]"
+            stiff = f"{count}*{_num(self.kn_wall)}"
+            err = f"({_num(self.wall_target[w])}-{force}/({length}*{t}))"
+            P, I, U, V = f"v_mP{w}", f"v_{_INT[w]}", f"v_mU{w}", f"v_{_VEL[w]}"
             lines += [
-                f"variable mk{w} equal f_mwf[{2 * w + 1}]*{_num(self.kn_wall)}",
-                f"variable merr{w} equal {_num(self.wall_target[w])}-{force}/({length}*{t})",
-                # G err; the denominator is never 0 (a wall without contacts takes vmax)
-                f"variable mup{w} equal {gain}*{length}*{t}/((v_mk{w}+(v_mk{w}==0))*{dt})"
-                f"*v_merr{w}",
-                f"variable mu{w} equal ternary(v_mk{w}>0,v_mup{w}+v_{_INT[w]},"
-                f"ternary(v_merr{w}>0,{vmax},-{vmax}))",
+                # G err, G = gain L t / (sum kn dt); the denominator is never 0 (a wall
+                # without contacts takes vmax instead)
+                f"variable mdp{w} equal {gain}*{length}*{t}/(({stiff}+({count}==0))*{dt})"
+                f"*{err}-{P}",
+                f"variable mdu{w} equal ternary({count}>0,{P}+{I},"
+                f"ternary({err}>0,{vmax},-{vmax}))-{U}",
                 # the capped speed, inward: +x, -x, +y, -y along the coordinate
-                f"variable mvnew{w} equal {'' if w in (0, 2) else '-'}ternary(v_mu{w}>{vmax},"
-                f"{vmax},ternary(v_mu{w}<-{vmax},-{vmax},v_mu{w}))",
-                f"variable mdv{w} equal v_mvnew{w}-v_{_VEL[w]}"]
+                f"variable mdv{w} equal {'' if w in (0, 2) else '-'}ternary({U}>{vmax},"
+                f"{vmax},ternary({U}<-{vmax},-{vmax},{U}))-{V}"]
+            law["prop"].append((f"mprop{w}", f"v_mdp{w}", f"mP{w}"))
+            law["speed"].append((f"mspeed{w}", f"v_mdu{w}", f"mU{w}"))
+            law["vel"].append((f"mvel{w}", f"v_mdv{w}", _VEL[w]))
             isteps = float(self.wall_integral_steps[w])
             if isteps > 0.0:
-                inc = f"{every}*v_mup{w}/{_num(isteps)}"
+                inc = f"{every}*{P}/{_num(isteps)}"
                 # vint + inc, clamped to the cap (the change added: exactly inc unclamped)
                 lines += [
-                    f"variable mvi{w} equal v_{_INT[w]}+{inc}",
-                    f"variable mdi{w} equal ternary(v_mk{w}>0,ternary(v_mvi{w}>{vmax},"
-                    f"{vmax}-v_{_INT[w]},ternary(v_mvi{w}<-{vmax},-{vmax}-v_{_INT[w]},{inc})),"
-                    "0.0)"]
-                law.append(f"fix mint{w} all controller {k} {_num(alpha)} -1.0 0.0 0.0 "
-                           f"v_mdi{w} 0.0 {_INT[w]}")
-                fixes.append(f"mint{w}")
-        # the integral parts first: the velocity takes the new one, as in the law
-        for w in servo:
-            law.append(f"fix mvel{w} all controller {k} {_num(alpha)} -1.0 0.0 0.0 v_mdv{w} "
-                       f"0.0 {_VEL[w]}")
-            fixes.append(f"mvel{w}")
-        self._cmd(*lines, *law)
+                    f"variable mvi{w} equal {I}+{inc}",
+                    f"variable mdi{w} equal ternary({count}>0,ternary(v_mvi{w}>{vmax},"
+                    f"{vmax}-{I},ternary(v_mvi{w}<-{vmax},-{vmax}-{I},{inc})),0.0)"]
+                law["int"].append((f"mint{w}", f"v_mdi{w}", _INT[w]))
+        # in the law's order: the integral part takes the new proportional speed, the speed
+        # the new integral part
+        for key in ("prop", "int", "speed", "vel"):
+            for fix, pv, var in law[key]:
+                lines.append(f"fix {fix} all controller {k} {_num(alpha)} -1.0 0.0 0.0 {pv} "
+                             f"0.0 {var}")
+                fixes.append(fix)
+        self._cmd(*lines)
         self._servo_fixes = fixes
         self._needs_init = True
 
@@ -599,6 +618,8 @@ thickness
         self.wall_disp = np.array([get(_DISP[w]) for w in range(4)], np.float64)
         self.wall_velocity = np.array([get(_VEL[w]) for w in range(4)], np.float64)
         self.wall_integral_velocity = np.array([get(_INT[w]) for w in range(4)], np.float64)
+        self.wall_servo_speeds = np.array([[get(f"m{x}{w}") for w in range(4)] for x in "PU"],
+                                          np.float64)
         self.walls = self.wall_origin + self.wall_disp
         self.wall_force, count = self._wall_sums()
         self.wall_stiffness = count * self.kn_wall
@@ -717,7 +738,7 @@ thickness
         pre = "yes" if self._needs_init else "no"
         before = self._lmp.extract_global("ntimestep")
         try:
-            self._lmp.command(f"run {int(n_steps)} pre {pre} post no")
+            self._lmp.command(f"run {int(n_steps)} pre {pre} post {self._post}")
         except Exception as exc:
             after = int(self._lmp.extract_global("ntimestep"))
             raise BlowUpError(f"LAMMPS stopped at step {after}: {exc}", after) from None
@@ -996,7 +1017,7 @@ thickness
     # ------------------------------------------------------------------ checkpoints
     _ARRAYS = ("radius", "mass", "walls", "wall_origin", "wall_mode", "wall_target",
                "wall_integral_steps", "wall_integral_velocity", "wall_velocity", "wall_force",
-               "wall_stiffness", "wall_disp",
+               "wall_stiffness", "wall_disp", "wall_servo_speeds",
                "types", "kn_table", "type_radius", "box")
     _SCALARS = ("step_count", "mu", "stop_height", "generation",
                 "kn_max_error")
@@ -1072,6 +1093,7 @@ thickness
             state = dict(state)
             state["a_wall_disp"] = (np.asarray(state["a_wall_base"]) + np.asarray(
                 state["a_wall_vdt"]) * float(state["s_step_count"]))
+            state["a_wall_servo_speeds"] = np.zeros((2, 4))
         for k in cls._ARRAYS:
             setattr(self, k, np.array(state[f"a_{k}"]))
         for k in cls._SCALARS:
