@@ -27,7 +27,9 @@ times, for each size, the LAMMPS engine (biaxial settings as above, the servo in
 against a plain LAMMPS input of the same model (:func:`plain_commands`: the same pair style
 and coefficients, ``nve/sphere``, ``enforce2d``, ``damping/cundall``, two static ``fix
 wall/gran`` plane pairs, LAMMPS's default neighbour and sorting settings, the same skin and
-step), each on every number of ``--ranks`` under the mpich wheel's mpiexec, one after the
+step) and against that input with the walls a user can move (:func:`region_walls`: four
+``fix wall/gran/region``, the top one moving), each on every number of ``--ranks`` (the
+latter on 1) under the mpich wheel's mpiexec, one after the
 other, ``--repeat`` times in turn (so that a change of the load hits both alike). Every run
 prints LAMMPS's own timing breakdown (Pair, Neigh, Comm, Modify, Other: min/avg/max over the
 ranks) and its atom, ghost-atom and neighbour counts per rank; the JSON's ``engine_over_plain``
@@ -37,10 +39,10 @@ of ``--base`` disks (the copies side by side; a dense packing of 100,000 disks o
 the built-in engine ten times as long as one of 10,000). ``--sort-check`` adds the engine with LAMMPS's
 atom sorting on (``atom_modify sort 1000``) on 1 rank.
 
-``--validate [--velocity V] [--packing NPZ] [--plot PNG]`` instead runs both engines from one
-isotropic packing of ``--particles`` disks through the biaxial loading to ``--strain``
-(top wall at ``V`` m/s, default the paper's 0.05), the built-in engine a second time from
-the packing perturbed by 1e-9 d_min (the noise floor) and LAMMPS also on 2 ranks (unless
+``--validate [--velocity V] [--packing NPZ] [--plot PNG] [--perturbed 3]`` instead runs both
+engines from one isotropic packing of ``--particles`` disks through the biaxial loading to
+``--strain`` (top wall at ``V`` m/s, default the paper's 0.05), the built-in engine again from
+the packing perturbed by 1e-9 d_min, ``--perturbed`` times (its spread: the noise floor) and LAMMPS also on 2 ranks (unless
 ``--no-2rank``), and prints the RMS differences of q/sigma3 (walls and Love stress) and of
 the volumetric strain in % of their peaks, as JSON on its last line; ``--plot`` draws the
 curves (the figures of docs/dem.md).
@@ -151,8 +153,30 @@ def plain_commands(d):
     return head, model
 
 
-def _plain(d, comm):
-    """The plain input in a LAMMPS instance of its own, the disks of ``d`` in it."""
+def region_walls(d):
+    """The plain input's walls as a user moves them: four ``fix wall/gran/region`` on plane
+    regions (the side walls still, the top one down at the loading speed), in place of the
+    two static plane pairs; the commands after :func:`plain_commands`'s."""
+    w = [float(x) for x in d["walls"]]
+    kn, ks = KN, KN / OPTIONS["stiffness_ratio"]
+    model = (f"granular hooke {kn!r} 0.0 tangential linear_history {ks!r} 0.0 0.0 "
+             "damping velocity")
+    speed = -WALLS[1][3]
+    lines = ["unfix 5", "unfix 4", "unfix 3", "variable still equal 0.0",
+             f"variable down equal -{speed!r}*step*{float(d['dt'])!r}"]
+    planes = [(f"{w[0]!r} 0 0 1 0 0", "v_still NULL NULL"),
+              (f"{w[1]!r} 0 0 -1 0 0", "v_still NULL NULL"),
+              (f"0 {w[2]!r} 0 0 1 0", "NULL v_still NULL"),
+              (f"0 {w[3]!r} 0 0 -1 0", "NULL v_down NULL")]
+    for i, (plane, move) in enumerate(planes):
+        lines += [f"region rw{i} plane {plane} side in move {move} units box",
+                  f"fix w{i} all wall/gran/region {model} region rw{i} contacts"]
+    return lines + [f"fix 5 all damping/cundall {OPTIONS['damping']!r} {OPTIONS['damping']!r}"]
+
+
+def _plain(d, comm, regions=False):
+    """The plain input in a LAMMPS instance of its own, the disks of ``d`` in it (with
+    ``regions``, :func:`region_walls`)."""
     from mesoloop.dem import _mpi
     lammps, _ = _mpi.load()
     lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"], comm=comm)
@@ -166,6 +190,8 @@ def _plain(d, comm):
     for name, values in (("radius", d["radius"]), ("rmass", mass)):
         lmp.scatter_atoms(name, 1, 1, np.ctypeslib.as_ctypes(np.ascontiguousarray(values)))
     lmp.commands_list(model)
+    if regions:
+        lmp.commands_list(region_walls(d))
     return lmp
 
 
@@ -200,8 +226,8 @@ def scaling_worker(path, model, steps, log, sort_every=0):
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
     d = np.load(path)
-    if model == "plain":
-        lmp = _plain(d, comm)
+    if model in ("plain", "plain-regions"):
+        lmp = _plain(d, comm, regions=model == "plain-regions")
         lmp.command("run 200 post no")
         lmp.command(f"log {log}")
         comm.Barrier()
@@ -249,6 +275,7 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
                 tiled_packing(n, base, path)
             print(f"packing of {n} disks in {time.perf_counter() - t:.0f} s")
             runs = [(m, r, 0) for r in ranks for m in ("plain", "engine")]
+            runs.insert(1, ("plain-regions", 1, 0))
             if sort_check:
                 runs.append(("engine", 1, 1000))
             rates = {}
@@ -283,6 +310,7 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
                        for name, v in rates.items()}
             one, plain = summary["engine, 1 rank"]["rate"], summary["plain, 1 rank"]["rate"]
             entry = {"runs": summary, "engine_over_plain": one / plain,
+                     "engine_over_plain_regions": one / summary["plain-regions, 1 rank"]["rate"],
                      "engine_over_plain_cpu": summary["engine, 1 rank"]["cpu_rate"]
                      / summary["plain, 1 rank"]["cpu_rate"]}
             if "engine, 2 ranks" in summary:
@@ -291,7 +319,8 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
             if sort_check:
                 entry["sorted_over_unsorted"] = summary["engine sorted, 1 rank"]["rate"] / one
             print(f"  {n} disks: engine / plain on 1 rank {entry['engine_over_plain']:.3f} "
-                  f"(per CPU second {entry['engine_over_plain_cpu']:.3f})"
+                  f"(per CPU second {entry['engine_over_plain_cpu']:.3f}), over the plain "
+                  f"input with moving region walls {entry['engine_over_plain_regions']:.3f}"
                   + (f", engine 2 ranks / 1 rank {entry['two_over_one']:.3f} (plain "
                      f"{entry['plain_two_over_one']:.3f})" if "two_over_one" in entry else "")
                   + (f", sorted / unsorted {entry['sorted_over_unsorted']:.3f}"
@@ -365,12 +394,14 @@ def _compare(x, y):
     return float(100 * np.sqrt(np.mean((x - y) ** 2)) / max(np.abs(x).max(), np.abs(y).max()))
 
 
-def validate(n, strain_max, packing_path=None, velocity=0.05, ranks2=True, plot=None):
+def validate(n, strain_max, packing_path=None, velocity=0.05, ranks2=True, plot=None,
+             perturbed=3):
     """Both engines from one isotropic packing through the biaxial loading: the differences.
 
-    As a yardstick for what chaos alone does, the built-in engine runs a second time from the
-    same packing with every centre moved by 1e-9 of the smallest diameter in a random
-    direction: the RMS difference between those two runs of one model is the noise floor.
+    As a yardstick for what chaos alone does, the built-in engine runs ``perturbed`` more
+    times from the same packing with every centre moved by 1e-9 of the smallest diameter in
+    a random direction (another one each run): the largest RMS difference between those runs
+    and the unperturbed one is the noise floor (the engine's own spread).
     With ``ranks2`` the LAMMPS engine also runs on 2 MPI ranks (this script under the mpich
     wheel's mpiexec), compared with its 1-rank run: the same rows, and the differences.
     ``plot``: a PNG of the engines' curves.
@@ -387,17 +418,20 @@ def validate(n, strain_max, packing_path=None, velocity=0.05, ranks2=True, plot=
                   f"{np.round(m.wall_stress).tolist()} Pa, Z = {m.coordination_number:.2f}")
         d = np.load(path)
         args = (d["position"], d["radius"], d["walls"])
-        rng = np.random.default_rng(1)
-        angle = rng.uniform(0.0, 2.0 * np.pi, d["radius"].size)
-        kick = 2e-9 * float(d["radius"].min()) * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        def kicked(seed):
+            rng = np.random.default_rng(seed)
+            angle = rng.uniform(0.0, 2.0 * np.pi, d["radius"].size)
+            kick = 2e-9 * float(d["radius"].min()) * np.stack([np.cos(angle), np.sin(angle)],
+                                                              axis=1)
+            return lambda: DEMSystem(args[0] + kick, *args[1:], dt=float(d["dt"]),
+                                     parallel=False, **OPTIONS)
+
+        runs = [("builtin", lambda: DEMSystem(*args, dt=float(d["dt"]), parallel=False,
+                                              **OPTIONS))]
+        runs += [(f"builtin, perturbed {k}", kicked(k)) for k in range(1, perturbed + 1)]
+        runs += [("lammps", lambda: LammpsEngine(*args, dt=float(d["dt"]), **OPTIONS))]
         curves = {}
-        for name, make in (
-                ("builtin", lambda: DEMSystem(*args, dt=float(d["dt"]), parallel=False,
-                                              **OPTIONS)),
-                ("builtin, perturbed", lambda: DEMSystem(args[0] + kick, *args[1:],
-                                                         dt=float(d["dt"]), parallel=False,
-                                                         **OPTIONS)),
-                ("lammps", lambda: LammpsEngine(*args, dt=float(d["dt"]), **OPTIONS))):
+        for name, make in runs:
             t = time.perf_counter()
             e = make()
             curves[name] = biaxial_curve(e, strain_max, velocity=velocity)
@@ -430,9 +464,13 @@ def validate(n, strain_max, packing_path=None, velocity=0.05, ranks2=True, plot=
     result = {"n_particles": n, "strain_max": strain_max, "velocity": velocity,
               "rows": int(b.shape[0]), "steps": {k: int(c[-1, 6]) for k, c in curves.items()}}
     for key, k in (("q_over_s3_wall", 0), ("q_over_s3_love", 1), ("volumetric_strain", 2)):
-        x, y, z = out["builtin"][k], out["lammps"][k], out["builtin, perturbed"][k]
+        x, y = out["builtin"][k], out["lammps"][k]
+        spread = [_compare(x, out[f"builtin, perturbed {j}"][k])
+                  for j in range(1, perturbed + 1)]
         result[f"{key}_rms_diff_pct_of_peak"] = _compare(x, y)
-        result[f"{key}_noise_floor_pct_of_peak"] = _compare(x, z)
+        result[f"{key}_noise_floor_pct_of_peak"] = max(spread)
+        result[f"{key}_noise_floor_each_pct_of_peak"] = spread
+        result[f"{key}_lammps_within_spread"] = bool(_compare(x, y) <= max(spread))
         result[f"{key}_peak_builtin"] = float(np.abs(x).max())
         result[f"{key}_peak_lammps"] = float(np.abs(y).max())
         if ranks2:
@@ -457,12 +495,12 @@ def _plot(curves, out, n, velocity, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), constrained_layout=True)
-    style = {"builtin": ("C0", "-"), "builtin, perturbed": ("0.6", ":"),
+    style = {"builtin": ("C0", "-"),
              "lammps": ("C3", "--"), "lammps, 2 ranks": ("C2", "-.")}
     labels = ("q / $\\sigma_3$ (top wall, side walls)", "q / $\\sigma_3$ (Love stress)",
               "volumetric strain (%)")
     for name, c in curves.items():
-        col, ls = style[name]
+        col, ls = style.get(name, ("0.6", ":"))
         ea = 100 * c[:, 0]
         for ax, k in zip(axes, range(3)):
             y = out[name][k] * (100 if k == 2 else 1)
@@ -492,6 +530,8 @@ def main():
     ap.add_argument("--velocity", type=float, default=0.05,
                     help="--validate: speed of the top wall, m/s (default 0.05, the paper's)")
     ap.add_argument("--plot", help="--validate: write a PNG of the curves there")
+    ap.add_argument("--perturbed", type=int, default=3,
+                    help="--validate: runs of the built-in engine from the perturbed packing")
     ap.add_argument("--scaling", action="store_true",
                     help="instead: the engine against a plain LAMMPS input on 1 and 2 ranks, "
                          "with LAMMPS's timing breakdown (sizes from --particles)")
@@ -515,7 +555,7 @@ def main():
         return
     if args.validate:
         print(json.dumps(validate(args.particles, args.strain, args.packing, args.velocity,
-                                  not args.no_2rank, args.plot)))
+                                  not args.no_2rank, args.plot, args.perturbed)))
         return
     if args.worker and args.model:
         scaling_worker(args.worker, args.model, args.steps, args.log, args.sort_every)
