@@ -77,10 +77,10 @@ _WALL_FIX_B = tuple(f.encode() for f in _WALL_FIX)
 _DISP = tuple(f"mD{w}" for w in range(4))
 _VEL = tuple(f"mV{w}" for w in range(4))
 _INT = tuple(f"mI{w}" for w in range(4))
-# the columns of the wall sums (compute mwsum): contacts of wall w at 2w, and at 2w + 1 the
-# component of the walls' force on the disks along the wall's normal axis
-_SUM_COLUMNS = ("f_mwall0[1] f_mwall0[2] f_mwall1[1] f_mwall1[2] "
-                "f_mwall2[1] f_mwall2[3] f_mwall3[1] f_mwall3[3]")
+# the columns of the wall fixes' contact arrays the servo sums (compute mwsum), per wall: in
+# contact, and the component of the wall's force on the disk along the wall's normal axis
+_SUM_COLUMNS = tuple((f"f_{_WALL_FIX[w]}[1]", f"f_{_WALL_FIX[w]}[{2 if w < 2 else 3}]")
+                     for w in range(4))
 
 # LAMMPS library constants (lammps.constants); repeated so that they are known before import
 _STYLE_ATOM, _STYLE_LOCAL = 1, 2
@@ -512,10 +512,10 @@ thickness
                          f"{_num(p['damping'])}")
         lines += ["compute mpairs all property/local patom1 patom2 cutoff radius",
                   "compute mforces all pair/local force p1 p2 cutoff radius",
-                  f"compute mwsum all reduce sum {_SUM_COLUMNS}",
                   "thermo_modify lost error"]
         self._cmd(*lines)
         self._servo_fixes = []
+        self._has_sums = False
         self._define_servo()
 
     def _define_servo(self):
@@ -552,9 +552,17 @@ thickness
                 lines.append(f"fix mpos{w} all controller 1 1.0 -1.0 0.0 0.0 v_{_VEL[w]} 0.0 "
                              f"{_DISP[w]}")
                 fixes.append(f"mpos{w}")
+        if self._has_sums:
+            lines.append("uncompute mwsum")
+            self._has_sums = False
         if servo:
-            lines.append(f"fix mwf all ave/time {k} 1 {k} c_mwsum[*]")
+            # the servo walls' columns only: compute reduce makes a pass over the disks for
+            # each (in the biaxial stage 4 passes instead of 8)
+            cols = " ".join(c for w in servo for c in _SUM_COLUMNS[w])
+            lines += [f"compute mwsum all reduce sum {cols}",
+                      f"fix mwf all ave/time {k} 1 {k} c_mwsum[*]"]
             fixes.append("mwf")
+            self._has_sums = True
         height = f"(({_num(o[3])}+v_{_DISP[3]})-({_num(o[2])}+v_{_DISP[2]}))"
         width = f"(({_num(o[1])}+v_{_DISP[1]})-({_num(o[0])}+v_{_DISP[0]}))"
         # LAMMPS parses a variable's formula at each evaluation, the ones it refers to as
@@ -566,8 +574,9 @@ thickness
         for w in servo:
             length = height if w < 2 else width
             # the force on the wall: -(sum f . n_out); n_out is -x, +x, -y, +y
-            force = f"f_mwf[{2 * w + 2}]" if w in (0, 2) else f"-f_mwf[{2 * w + 2}]"
-            count = f"f_mwf[{2 * w + 1}]"
+            col = 2 * servo.index(w) + 1
+            force = f"f_mwf[{col + 1}]" if w in (0, 2) else f"-f_mwf[{col + 1}]"
+            count = f"f_mwf[{col}]"
             stiff = f"{count}*{_num(self.kn_wall)}"
             err = f"({_num(self.wall_target[w])}-{force}/({length}*{t}))"
             P, I, U, V = f"v_mP{w}", f"v_{_INT[w]}", f"v_mU{w}", f"v_{_VEL[w]}"
