@@ -467,3 +467,32 @@ def test_cli_ranks_need_the_lammps_engine(tmp_path):
     assert res.stderr.strip().splitlines() == [
         "mesoloop: error: --ranks: MPI ranks are for the LAMMPS engine; add --engine lammps"]
     assert not (tmp_path / "run").exists()
+
+
+@needs_lammps
+def test_a_checkpoint_of_the_python_servo_engine_resumes():
+    """A state written before the servo moved into LAMMPS (walls as base + (v dt) step, no
+    kept law speeds) resumes with the same walls and takes the same steps to rounding."""
+    from mesoloop.dem.lammps import LammpsEngine
+    pos, rad, walls = hex_packing()
+    e = make(pos, rad, walls, damping=0.7)
+    try:
+        e.set_walls(["servo", "servo", "velocity", "velocity"], [2e4, 2e4, 0.0, -0.05],
+                    [50, 50, 0, 0])
+        e.run(100)
+        state = e.state_dict()
+        e.run(20)
+        ref = e.position.copy()
+    finally:
+        e.close()
+    old = {k: v for k, v in state.items() if k not in ("a_wall_disp", "a_wall_servo_speeds")}
+    vdt = state["a_wall_velocity"] * float(state["p_dt"])
+    old["a_wall_vdt"] = vdt
+    old["a_wall_base"] = state["a_wall_disp"] - vdt * float(state["s_step_count"])
+    f = LammpsEngine.from_state_dict(old)
+    try:
+        np.testing.assert_allclose(f.walls, state["a_walls"], rtol=0, atol=1e-15)
+        f.run(20)
+        assert np.abs(f.position - ref).max() < 1e-9 * rad.min()
+    finally:
+        f.close()

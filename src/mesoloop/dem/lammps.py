@@ -528,9 +528,9 @@ thickness
         ``mprop<w>``, ``mint<w>``, ``mspeed<w>``, ``mvel<w>`` take the law's proportional
         speed, integral part, speed and capped velocity (each adds the change it makes to
         what its variable held: exact where the two are within a factor 2, else to an ulp of
-        the larger). A controller holds
-        its variable's value from its creation on, so the fixes are made again (and LAMMPS's
-        full setup follows) whenever Python changes a velocity or an integral part.
+        the larger). A controller holds its variable's value from its creation on, so the
+        fixes are made again (and LAMMPS's full setup follows) whenever Python changes a
+        velocity or an integral part.
         """
         p = self._p
         if self._servo_fixes:
@@ -1102,6 +1102,10 @@ thickness
             state = dict(state)
             state["a_wall_disp"] = (np.asarray(state["a_wall_base"]) + np.asarray(
                 state["a_wall_vdt"]) * float(state["s_step_count"]))
+        if "a_wall_servo_speeds" not in state:
+            # written before the law's speeds were kept: they are recomputed at the next
+            # update (a resumed run is then the uninterrupted one to rounding)
+            state = dict(state)
             state["a_wall_servo_speeds"] = np.zeros((2, 4))
         for k in cls._ARRAYS:
             setattr(self, k, np.array(state[f"a_{k}"]))
