@@ -498,7 +498,7 @@ def _simulate_under_mpi(run, config, resume, ranks):
         if resume:
             args = ["--resume", str(run)]
         else:
-            cfg = Path(tmp) / "config.toml"
+            cfg = Path(tmp) / "member.toml"
             cfg.write_text(to_toml(config))
             args = ["--config", str(cfg), "-o", str(run)]
         # -P: the folder the worker is in is not put on sys.path (a lammps.py there would
