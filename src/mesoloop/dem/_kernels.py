@@ -1134,9 +1134,22 @@ def wall_candidates(pos, radius, walls, reach, nblocks):
         g = min(min(pos[i, 0] - walls[0], walls[1] - pos[i, 0]),
                 min(pos[i, 1] - walls[2], walls[3] - pos[i, 1])) - radius[i]
         near[i] = g < reach
-    cand = np.flatnonzero(near).astype(np.int64)
+    # loops, not np.flatnonzero(near) and cand // BLOCK: those compile for half a second
+    # on the first call after an install
+    count = 0
+    for i in range(n):
+        if near[i]:
+            count += 1
+    cand = np.empty(count, np.int64)
+    block = np.empty(count, np.int64)
+    k = 0
+    for i in range(n):
+        if near[i]:
+            cand[k] = i
+            block[k] = i // BLOCK
+            k += 1
     # the candidates ascend, so their blocks do too: only the block starts are needed
-    start, _ = counting_sort(cand // BLOCK, nblocks)
+    start, _ = counting_sort(block, nblocks)
     return start, cand
 
 
