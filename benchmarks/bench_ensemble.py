@@ -42,15 +42,17 @@ BUSY = "x = 0\nfor i in range(25_000_000):\n    x += i\n"
 
 
 def ceiling():
-    """Two processes at once against the same two one after the other (a CPU-bound loop)."""
+    """Two processes at once against the same two one after the other (a CPU-bound loop),
+    the median of three rounds."""
     def timed(n_at_once):
         t0 = time.perf_counter()
         procs = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(n_at_once)]
         for p in procs:
             p.wait()
         return time.perf_counter() - t0
-    one_after_other = timed(1) + timed(1)
-    return one_after_other / timed(2)
+    # median of three rounds: one round of a few seconds moves with the machine
+    rounds = sorted((timed(1) + timed(1)) / timed(2) for _ in range(3))
+    return rounds[1]
 
 
 def main():

@@ -722,6 +722,8 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, ranks=None, progress=
                  for m in todo]
         if aggregate_only:
             tasks = []
+        if tasks and (dask is not None or jobs > 1):
+            _import_aggregation_meanwhile()
         try:
             map_tasks(_member_task, tasks, collect, jobs=jobs, dask=dask)
         finally:
@@ -737,6 +739,29 @@ def run_ensemble(ens_dir, spec=None, *, jobs=1, dask=None, ranks=None, progress=
 
         result.outputs["report"] = write_ensemble_report(ens)
     return result
+
+
+_AGGREGATION_MODULES = ("statsmodels.api", "scipy.stats", "matplotlib.figure",
+                        "mesoloop.stats", "mesoloop.report.ensemble")
+
+
+def _import_aggregation_meanwhile():
+    """Import what the aggregation needs in a thread while the members run elsewhere.
+
+    With the members in other processes, this one would otherwise import statsmodels,
+    scipy.stats and matplotlib (about 3 s on 2 cores) only after the last member, on the
+    critical path; with ``--jobs 1`` the members imported them here already."""
+    import importlib
+    import threading
+
+    def work():
+        for name in _AGGREGATION_MODULES:
+            try:
+                importlib.import_module(name)
+            except ImportError:  # the aggregation says what is missing itself
+                return
+
+    threading.Thread(target=work, name="mesoloop-imports", daemon=True).start()
 
 
 def _running_text(names):
