@@ -28,7 +28,8 @@ of :mod:`mesoloop.network.planarity`; the image kernels are serial), and a user'
 
 import os
 
-__all__ = ["prefer_openmp", "PRIORITY", "WAIT_POLICY", "SPIN_COUNT", "ThreadChooser"]
+__all__ = ["prefer_openmp", "PRIORITY", "WAIT_POLICY", "SPIN_COUNT", "ThreadChooser",
+           "compile_count"]
 
 #: The order mesoloop asks for.
 PRIORITY = ("omp", "tbb", "workqueue")
@@ -97,6 +98,35 @@ def _start_passive(parallel):
         del os.environ["OMP_WAIT_POLICY"], os.environ["GOMP_SPINCOUNT"]
 
 
+_compiles = [0]
+_listening = []
+
+
+def compile_count():
+    """How many compiles numba has started in this process since the first call.
+
+    The first call installs a listener of numba's ``numba:compile`` events (a process-wide
+    registration, made where a :class:`ThreadChooser` is first needed, not on import).
+
+    Returns
+    -------
+    int
+    """
+    if not _listening:
+        from numba.core import event
+
+        class _Counter(event.Listener):
+            def on_start(self, ev):
+                _compiles[0] += 1
+
+            def on_end(self, ev):
+                pass
+
+        event.register("numba:compile", _Counter())
+        _listening.append(True)
+    return _compiles[0]
+
+
 class ThreadChooser:
     """Chooses between numba's threads and one core by timing both, again now and then.
 
@@ -109,7 +139,8 @@ class ThreadChooser:
     its best since the last choice (the machine got busier), the other is timed for one
     window; it takes over when it was faster by ``margin``. Each window lasts about
     ``window_s`` seconds (sized from the latest rate; a timing over less than a third of
-    that is taken again before anything is chosen by it).
+    that, or one during which numba compiled, is taken again before anything is chosen by
+    it).
 
     Parameters
     ----------
@@ -143,6 +174,7 @@ class ThreadChooser:
         self._window_steps = 20
         self._steps = 0
         self._seconds = 0.0
+        self._compiled = False
         self._rate = {True: 0.0, False: 0.0}  # steps/s of each way's latest timed window
         self._best = 0.0
         self._interval = self.every
@@ -153,7 +185,7 @@ class ThreadChooser:
         self.steps_threaded = 0
         self.steps_serial = 0
 
-    def record(self, steps, seconds, step):
+    def record(self, steps, seconds, step, compiled=False):
         """Account a kernel call of the current window.
 
         Parameters
@@ -164,6 +196,9 @@ class ThreadChooser:
             Wall-clock seconds it took (with any rebuild of its lists).
         step : int
             The caller's step count after it (for :attr:`decisions`).
+        compiled : bool
+            numba compiled something during the call (:func:`compile_count` moved): the
+            window's time is not that of its steps, and it is timed again.
         """
         if self.threaded:
             self.steps_threaded += steps
@@ -171,9 +206,17 @@ class ThreadChooser:
             self.steps_serial += steps
         self._steps += steps
         self._seconds += seconds
+        self._compiled = self._compiled or compiled
         self.window_left -= steps
         if self.window_left > 0:
             return
+        if self._compiled and self._phase != "warm":
+            # a first call's compile (e.g. the serial build, or FIRE's) is not a step's
+            # cost: the same way is timed again
+            self._steps, self._seconds, self._compiled = 0, 0.0, False
+            self.window_left = self._window_steps
+            return
+        self._compiled = False
         seconds = self._seconds
         rate = self._steps / seconds if seconds > 0.0 else float("inf")
         self._steps, self._seconds = 0, 0.0

@@ -90,8 +90,8 @@ def test_the_summary_carries_on_the_earlier_sessions():
 class Alternating(ThreadChooser):
     """Threads and one core in turn, every few steps (windows of 10 to 23 steps)."""
 
-    def record(self, steps, seconds, step):
-        super().record(steps, seconds, step)
+    def record(self, steps, seconds, step, compiled=False):
+        super().record(steps, seconds, step, compiled)
         if self.window_left == self._window_steps:  # a window ended
             self.threaded = not self.threaded
             self.window_left = 10 + step % 14
@@ -165,3 +165,21 @@ def test_a_run_says_what_auto_chose_and_when_across_a_resume(tmp_path, monkeypat
     again = json.loads((run / rundir.SIMULATION_META).read_text())["threads"]
     assert again["steps_threaded"] + again["steps_serial"] == res.steps
     assert again["choices"][:len(t["choices"])] == t["choices"]
+
+
+def test_a_window_in_which_numba_compiled_is_timed_again():
+    import numba
+
+    c = ThreadChooser()
+    drive(c, FREE, 20)  # past the warm-up: timing the threads
+    assert c._phase == "first" and c.threaded
+    # the serial build compiles during one way's window: 100 times slower, not chosen by
+    window = c.window_left
+    c.record(window, window * FREE[True] * 100, 20 + window, compiled=True)
+    assert c._phase == "first" and c.threaded and not c.decisions
+    drive(c, FREE, 5000, 20 + window)
+    assert c.decisions[0][3] == 1.0 and c.decisions[0][1] == pytest.approx(2000.0)
+    # and the count the engine asks moves with numba's compiles
+    before = _threads.compile_count()
+    numba.njit(lambda x: x + 1)(1)
+    assert _threads.compile_count() == before + 1

@@ -407,6 +407,7 @@ class DEMSystem(Engine):
             if chooser is not None:
                 self._threaded = chooser.threaded
                 want = min(want, chooser.window_left)
+                compiles = _threads.compile_count()
                 start = time.perf_counter()
             else:
                 self._threaded = self.parallel
@@ -416,7 +417,8 @@ class DEMSystem(Engine):
             done += steps
             self.step_count += steps
             if chooser is not None:
-                chooser.record(steps, time.perf_counter() - start, self.step_count)
+                chooser.record(steps, time.perf_counter() - start, self.step_count,
+                               compiled=_threads.compile_count() != compiles)
             if status & K.ST_BAD:
                 raise BlowUpError(self._bad_reason(), self.step_count)
             if status & K.ST_REBUILD:
