@@ -1012,7 +1012,7 @@ def member_states(run, method=None):
         where a snapshot's loop table is missing). Strains and omega_i / A_i are
         fractions, not per cent; ``eps_v_at_2pct`` is NaN when the loading stops before 2 %.
     """
-    from .report.summary import RESIDUAL_SHARE
+    from .report.summary import peak, residual, residual_from
 
     run = Path(run)
     h = _history(run)
@@ -1020,19 +1020,19 @@ def member_states(run, method=None):
     method = method or rundir.default_method(t["method"])
     s = t[t["method"] == method].sort_values("axial_strain", kind="stable")
     e = h["axial_strain"].to_numpy(float)
-    r = h["q_over_sigma3"].to_numpy(float)
-    k = int(np.nanargmax(r))
+    top, top_ratio = peak(h)
+    e_peak = float(top["axial_strain"])
     ev = h["volumetric_strain"].to_numpy(float)
-    lo = e.max() - RESIDUAL_SHARE * (e.max() - e.min())
-    out = {"method": method, "peak_q_over_sigma3": float(r[k]),
-           "peak_axial_strain": float(e[k]),
+    lo = residual_from(e)
+    out = {"method": method, "peak_q_over_sigma3": top_ratio,
+           "peak_axial_strain": e_peak,
            "eps_v_at_2pct": float(np.interp(0.02, e, ev)) if e.max() >= 0.02 else math.nan,
            "eps_v_end": float(ev[-1]), "eps_v_min": float(ev.min()),
            "eps_v_min_strain": float(e[int(np.argmin(ev))]),
-           "residual_q_over_sigma3": float(np.mean(r[e >= lo]))}
+           "residual_q_over_sigma3": float(np.mean(residual(h)[1]))}
     se = s["axial_strain"].to_numpy(float)
     at = {"start": [int(np.argmin(np.abs(se - 0.0)))],
-          "peak": [int(np.argmin(np.abs(se - e[k])))],
+          "peak": [int(np.argmin(np.abs(se - e_peak)))],
           "residual": list(np.flatnonzero(se >= lo)) or [len(se) - 1]}
     for col in INDEX_BAND_COLUMNS:
         vals = s[col].to_numpy(float)

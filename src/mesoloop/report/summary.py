@@ -236,6 +236,14 @@ def _stress_ratio(h):
     return np.asarray(h["q"], float) / np.asarray(h["sigma3"], float)
 
 
+def _loading_with_stresses(history):
+    """:func:`loading`, or None where it has no rows or no ``q`` and ``sigma3``."""
+    h = loading(history)
+    if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
+        return None
+    return h
+
+
 def peak(history):
     """The peak of q / sigma3 over the loading.
 
@@ -250,8 +258,8 @@ def peak(history):
         The history row of the peak and its q / sigma3 (dimensionless); None without
         ``q`` and ``sigma3`` or without a finite ratio.
     """
-    h = loading(history)
-    if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
+    h = _loading_with_stresses(history)
+    if h is None:
         return None
     ratio = _stress_ratio(h)
     if not np.isfinite(ratio).any():
@@ -278,12 +286,29 @@ def residual(history):
     (pandas.DataFrame, ndarray) or None
         The rows and q / sigma3 of each (dimensionless); None without ``q`` and ``sigma3``.
     """
-    h = loading(history)
-    if h is None or not len(h) or not {"q", "sigma3"} <= set(h.columns):
+    h = _loading_with_stresses(history)
+    if h is None:
         return None
     e = np.asarray(h["axial_strain"], float)
-    rows = h[e >= e.max() - RESIDUAL_SHARE * (e.max() - e.min())]
+    rows = h[e >= residual_from(e)]
     return rows, _stress_ratio(rows)
+
+
+def residual_from(axial_strain):
+    """The axial strain from which the records make the residual state (:func:`residual`).
+
+    Parameters
+    ----------
+    axial_strain : (K,) array_like
+        The loading records' axial strains.
+
+    Returns
+    -------
+    float
+        ``max - RESIDUAL_SHARE * (max - min)``.
+    """
+    e = np.asarray(axial_strain, float)
+    return e.max() - RESIDUAL_SHARE * (e.max() - e.min())
 
 
 def quasi_static_verdict(history):
