@@ -750,7 +750,7 @@ def _under_mpi(ranks, engine, run_dir, resume):
         raise InputError("MPI ranks are for the LAMMPS engine; add --engine lammps", "--ranks")
     import subprocess
 
-    from .dem.lammps import mpiexec_command
+    from .dem.lammps import mpiexec_mesoloop
 
     argv, skip = [], False
     for arg in sys.argv[1:]:
@@ -763,10 +763,7 @@ def _under_mpi(ranks, engine, run_dir, resume):
         if arg.startswith("--ranks="):
             continue
         argv.append(arg)
-    # -P: the folder the user is in is not put on sys.path (a lammps.py there would shadow
-    # the lammps module)
-    cmd = mpiexec_command(ranks, [sys.executable, "-P", "-m", "mesoloop", *argv])
-    sys.exit(subprocess.call(cmd))
+    sys.exit(subprocess.call(mpiexec_mesoloop(ranks, argv)))
 
 
 def _interrupted(res, again):

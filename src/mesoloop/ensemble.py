@@ -488,11 +488,10 @@ def _simulate_under_mpi(run, config, resume, ranks):
     the mpich wheel's ``mpiexec``. Returns ``(status, reason)``: ``("finished", None)``,
     ``("failed", its one-line message)`` or ``("interrupted", None)``."""
     import subprocess
-    import sys
     import tempfile
 
     from .config import to_toml
-    from .dem.lammps import mpiexec_command
+    from .dem.lammps import mpiexec_mesoloop
 
     with tempfile.TemporaryDirectory(prefix=".mpi-", dir=run.parent) as tmp:
         if resume:
@@ -501,10 +500,8 @@ def _simulate_under_mpi(run, config, resume, ranks):
             cfg = Path(tmp) / "member.toml"
             cfg.write_text(to_toml(config))
             args = ["--config", str(cfg), "-o", str(run)]
-        # -P: the folder the worker is in is not put on sys.path (a lammps.py there would
-        # shadow the lammps module)
-        cmd = mpiexec_command(ranks, [sys.executable, "-P", "-m", "mesoloop", "simulate",
-                                      "--engine", "lammps", "--no-progress", *args])
+        cmd = mpiexec_mesoloop(ranks, ["simulate", "--engine", "lammps", "--no-progress",
+                                       *args])
         out = subprocess.run(cmd, capture_output=True, text=True, stdin=subprocess.DEVNULL)
     if out.returncode == 0:
         return "finished", None

@@ -53,6 +53,7 @@ import logging
 import math
 import os
 import shutil
+import sys
 import tempfile
 
 import numpy as np
@@ -63,7 +64,7 @@ from . import _mpi
 from .engine import check_disks, check_parameters
 from .interface import BlowUpError, Engine, EngineParameters, Measurement, wall_settings
 
-__all__ = ["LammpsEngine", "mpiexec_command", "stiffness_types"]
+__all__ = ["LammpsEngine", "mpiexec_command", "mpiexec_mesoloop", "stiffness_types"]
 
 _log = logging.getLogger(__name__)
 
@@ -112,6 +113,27 @@ def mpiexec_command(n_ranks, argv):
         raise InputError(f"the mpich wheel's mpiexec is not installed; install it with "
                          f"`{_mpi.INSTALL_HINT}`", "mpiexec_command")
     return [exe, "-n", str(int(n_ranks)), *map(str, argv)]
+
+
+def mpiexec_mesoloop(n_ranks, args):
+    """The command line that runs ``mesoloop ARGS...`` on ``n_ranks`` MPI ranks
+    (:func:`mpiexec_command` around this interpreter).
+
+    Parameters
+    ----------
+    n_ranks : int
+        Number of ranks, at least 1.
+    args : sequence of str
+        The command's arguments, e.g. ``["simulate", "--resume", "RUN"]``.
+
+    Returns
+    -------
+    list of str
+        For :func:`subprocess.run`.
+    """
+    # -P: the folder the user is in is not put on sys.path (a lammps.py there would shadow
+    # the lammps module)
+    return mpiexec_command(n_ranks, [sys.executable, "-P", "-m", "mesoloop", *args])
 
 
 class _Buffer:
