@@ -251,6 +251,43 @@ def test_servo_holds_the_target_stress_and_stop_height_is_exact():
         e.close()
 
 
+@needs_lammps
+def test_a_disk_from_far_meets_the_wall_its_fix_did_not_see(monkeypatch):
+    """Each wall's fix sees only the disks near it; a disk thrown at a wall from outside
+    that group in one long run stops the run at the guard, joins the group and bounces
+    (elastic: no damping, frictionless wall) as in runs of 50 steps, each with new groups."""
+    from mesoloop.dem import lammps as L
+
+    r = 0.5e-3
+    walls = [0.0, 0.02, -0.01, 0.01]
+
+    def thrown(chunks):
+        e = make(np.array([[0.012, 0.0]]), np.array([r]), walls, friction=0.0)
+        try:
+            v0 = 0.4 * e._near / (L._GUARD_EVERY * e.dt)  # 0.4 margin per guard interval
+            e.close()
+            e = make(np.array([[0.012, 0.0]]), np.array([r]), walls, friction=0.0,
+                     velocity=[[-v0, 0.0]])
+            steps = int(2.0 * (0.012 - r) / (v0 * e.dt)) + 200
+            calls = []
+            monkeypatch.setattr(e, "_run_command",
+                                lambda n, f=e._run_command: calls.append(n) or f(n))
+            done = sum(e.run(min(chunks, steps - k)) for k in range(0, steps, chunks))
+            assert done == steps
+            return e.position.copy(), e.velocity.copy(), v0, len(calls)
+        finally:
+            e.close()
+
+    pos, vel, v0, calls = thrown(10**9)
+    assert calls > 1  # the guard stopped the run: the disk came near the wall from outside
+    # back from the wall at its speed (the contact lasts about 6 steps: a few % of energy
+    # error of the step where the overlap starts)
+    assert vel[0, 0] == pytest.approx(v0, rel=0.05)
+    assert abs(vel[0, 1]) < 1e-12 * v0
+    pos50, vel50, _, _ = thrown(50)
+    assert np.array_equal(pos, pos50) and np.array_equal(vel, vel50)
+
+
 # ------------------------------------------------------------------------------ checkpoint
 @needs_lammps
 def test_checkpoint_round_trip_continues_the_run():

@@ -19,7 +19,12 @@ agreement and speed.
   type pair.
 - Walls: four ``fix wall/gran/region`` (the same contact model, kn = 2 E* t or the constant
   kn, friction ``wall_friction``) on four ``region plane``s that move by displacement
-  variables (``move v_d0 NULL NULL``); their ``contacts`` arrays give the wall forces.
+  variables (``move v_d0 NULL NULL``); their ``contacts`` arrays give the wall forces. Each
+  wall's fix acts on a group of the disks near it (``mnear<w>``: within two of the largest
+  radii of the wall, made again at the start of every run command), not on all of them;
+  every 100 steps a ``fix halt`` looks for a disk outside a wall's group within half that
+  margin of the wall, and if one is, the run stops at the end of that step and goes on with
+  new groups (exact as long as no disk approaches a wall by a radius in 100 steps).
 - Local damping: ``fix damping/cundall alpha alpha``, the last force fix.
 - The servo law runs inside LAMMPS, without Python in the step loop: ``compute reduce`` sums
   the wall fixes' contact arrays (each wall's force and number of contacts, over the ranks),
@@ -82,6 +87,12 @@ _INT = tuple(f"mI{w}" for w in range(4))
 # contact, and the component of the wall's force on the disk along the wall's normal axis
 _SUM_COLUMNS = tuple((f"f_{_WALL_FIX[w]}[1]", f"f_{_WALL_FIX[w]}[{2 if w < 2 else 3}]")
                      for w in range(4))
+
+# the disks each wall's fix sees: those within the groups' margin of it (2 of the largest
+# radii of the start), made again at the start of every run command; the guard looks every
+# _GUARD_EVERY steps for a disk outside come within half the margin
+_NEAR = tuple(f"mnear{w}" for w in range(4))
+_GUARD_EVERY = 100
 
 # LAMMPS library constants (lammps.constants); repeated so that they are known before import
 _STYLE_ATOM, _STYLE_LOCAL = 1, 2
@@ -327,7 +338,8 @@ thickness
             kappa=prm.stiffness_ratio, friction=prm.friction, wall_friction=prm.wall_friction,
             damping=prm.damping, gravity=prm.gravity, dt=float(dt), critical_dt=tc,
             skin=skin, servo_gain=prm.servo_gain, servo_max_velocity=prm.servo_max_velocity,
-            servo_every=int(servo_every), kn_tolerance=float(kn_tolerance))
+            servo_every=int(servo_every), kn_tolerance=float(kn_tolerance),
+            near_margin=2.0 * float(rad.max()))
         self._init_python_side()
         self.radius = rad.copy()
         self.mass = prm.density * math.pi * rad**2 * prm.thickness
@@ -358,6 +370,8 @@ thickness
         self.dt = p["dt"]
         self.thickness = p["thickness"]
         self.critical_dt = p["critical_dt"]
+        # checkpoints of before the wall groups have no margin: 2 of the largest radii now
+        self._near = p.get("near_margin")
         self.step_count = 0
         self.mu = p["friction"]
         self._init_walls()
@@ -519,15 +533,39 @@ thickness
                   (f"{_num(o[1])} 0 0 -1 0 0", "v_my1 NULL NULL"),
                   (f"0 {_num(o[2])} 0 0 1 0", "NULL v_my2 NULL"),
                   (f"0 {_num(o[3])} 0 0 -1 0", "NULL v_my3 NULL")]
+        # each wall's fix sees only the disks near it (group mnear<w>, kept by _regroup):
+        # a wall fix costs a region test per disk of its group at every step, four passes
+        # over all the disks otherwise (1.0 of the 1.5 ms of a step's fixes at 10,000 disks)
+        near = _num(self._near)
+        gaps = [f"x-radius-({_num(o[0])}+v_my0)", f"({_num(o[1])}+v_my1)-x-radius",
+                f"y-radius-({_num(o[2])}+v_my2)", f"({_num(o[3])}+v_my3)-y-radius"]
+        for w in range(4):
+            lines += [f"variable mgap{w} atom {gaps[w]}",
+                      f"variable mgin{w} atom v_mgap{w}<{near}"]
+        self._cmd(*lines)
+        lines = []
+        self._regroup()
         for w, (plane, move) in enumerate(planes):
             lines += [f"region mreg{w}g{g} plane {plane} side in move {move} units box",
-                      (f"fix {_WALL_FIX[w]} all wall/gran/region {wall_model} region "
+                      (f"fix {_WALL_FIX[w]} {_NEAR[w]} wall/gran/region {wall_model} region "
                        f"mreg{w}g{g} contacts")]
+        # the groups' guard: every _GUARD_EVERY steps, the smallest gap to a wall of a disk
+        # outside that wall's group; below half the groups' margin the run stops (at the end
+        # of that step, exactly as it would go on) and :meth:`run` makes the groups again
+        # before the rest of its steps. A disk then meets a wall inside its group unless it
+        # approaches it by more than half the margin in _GUARD_EVERY steps.
+        half = _num(0.5 * self._near)
+        lines += [f"variable mgout{w} atom v_mgap{w}+gmask({_NEAR[w]})*1e30" for w in range(4)]
+        lines += ["compute mgmin all reduce min " + " ".join(f"v_mgout{w}" for w in range(4)),
+                  "variable mgtrip equal " + "||".join(f"(c_mgmin[{w + 1}]<{half})"
+                                                       for w in range(4))]
         if p["gravity"] != 0.0:
             lines.append(f"fix mgrav all gravity {_num(p['gravity'])} vector 0 -1 0")
         # before the servo's fixes: end_of_step runs in the order of definition, and the
         # test must see the walls of this step, before mpos<w> moves them on
-        lines += ["fix mhalt all halt 1 v_mhit > 0.5 error continue message no"]
+        lines += ["fix mhalt all halt 1 v_mhit > 0.5 error continue message no",
+                  f"fix mguard all halt {_GUARD_EVERY} v_mgtrip > 0.5 error continue "
+                  "message no"]
         if p["damping"] > 0:
             # the last force fix: it must see the total force
             lines.append(f"fix mdamp all damping/cundall {_num(p['damping'])} "
@@ -634,6 +672,13 @@ thickness
         self._cmd(*lines)
         self._servo_fixes = fixes
         self._needs_init = True
+
+    def _regroup(self):
+        """Make each wall's group again: the disks within the margin of it, now."""
+        # "empty" makes the group where it does not exist yet and leaves it as it is else
+        self._cmd(*[c for w in range(4) for c in (
+            f"group {_NEAR[w]} empty", f"group {_NEAR[w]} clear",
+            f"group {_NEAR[w]} variable mgin{w}")])
 
     def _setup_run(self):
         """``run 0``: LAMMPS's setup, so that forces, wall contacts and the servo are current."""
@@ -766,6 +811,7 @@ thickness
 
     # ------------------------------------------------------------------ stepping
     def _run_command(self, n_steps):
+        self._regroup()
         pre = "yes" if self._needs_init else "no"
         before = self._lmp.extract_global("ntimestep")
         try:
@@ -811,7 +857,15 @@ thickness
             self._set_internal("mstop", self.stop_height)
         if int(n_steps) <= 0:
             return 0
-        done = self._run_command(n_steps)
+        n_steps, done = int(n_steps), 0
+        while True:
+            k = self._run_command(n_steps - done)
+            done += k
+            w = self.walls
+            if done >= n_steps or k == 0 or (self.stop_height >= 0.0
+                                             and w[3] - w[2] <= self.stop_height):
+                break
+            # the groups' guard stopped the run: new groups, and on
         self._check_bad()
         self._keep_box()
         return done
@@ -1135,6 +1189,8 @@ thickness
             setattr(self, k, state[f"s_{k}"].item())
         self.step_count = int(self.step_count)
         self.generation = int(self.generation) + 1
+        if self._near is None:
+            self._near = self._p["near_margin"] = 2.0 * float(np.max(self.radius))
         self._open(comm)
         path = tmp = None
         if self.rank == 0:
