@@ -6,25 +6,28 @@ Builds a fresh virtual environment, installs this checkout into it with ``pip in
 --no-deps`` (the dependencies are those of the interpreter running this script, reached
 through a ``.pth`` file, so nothing is downloaded but pip's build backend), renders the
 bundled 1,000-disk example network as an image (with numba's cache sent elsewhere, so
-that the installed package's cache stays empty), then times, for each command, a first
-call on an empty cache and a second call that loads it:
+that the installed package's cache stays as the wheel brought it), then times, for each
+command, a first call and a second one (which loads what the first compiled):
 
 - ``mesoloop network --example``
 - ``mesoloop image`` of that image
 - ``mesoloop simulate --preset demo``
 
-The cache (numba's ``__pycache__/*.nbi``/``*.nbc`` files in the installed package) is
-emptied before each command's first call, so each first call is that of a fresh install,
-whatever ran before it. Outputs go to a temporary folder. Prints the times, the ratio
+The cache (numba's ``__pycache__/*.nbi``/``*.nbc`` files in the installed package: what
+the wheel brought, :mod:`build_backend.mesoloop_build`) is put back as the install left it
+before each command's first call, so each first call is that of a fresh install, whatever
+ran before it. The install's time (with the wheel's build and its precompilation) is
+printed. Outputs go to a temporary folder. Prints the times, the ratio
 first / second and the first call against its target (issue 20: 8 s, 5 s, 12 s), with the
-load average before and after (the first call is mostly compiling on one core: a busy
+load average before and after (a first call that compiles does so on one core: a busy
 machine stretches it).
 
 ``--against REF`` installs the git revision REF of this repository into a second
 environment and times it in the same run, command by command, alternating with this
 checkout. ``--read-only`` also times ``network --example`` with the installed package
-made read-only and ``HOME`` pointed at an empty folder: numba then caches into the
-user-wide folder (``~/.cache/numba``), and the second call must load from there.
+made read-only, its cache emptied and ``HOME`` pointed at an empty folder: numba then
+caches into the user-wide folder (``~/.cache/numba``), and the second call must load from
+there.
 """
 
 import argparse
@@ -53,19 +56,35 @@ def make_env(folder, source):
     # no .pth file there, such as an editable install of mesoloop, takes effect)
     deps = Path(numba.__file__).resolve().parents[1]
     (Path(site) / "_bench_deps.pth").write_text(f"{deps}\n")
+    t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
                     "--no-deps", str(source)], check=True)
+    seconds = time.perf_counter() - t0
     package = Path(site) / "mesoloop"
     assert package.is_dir(), package
-    return folder / "bin" / "mesoloop", package
+    shipped = cache_files(package)
+    print(f"  installed {source} in {seconds:.0f} s (the wheel's build included), "
+          f"{sum(p.suffix == '.nbi' for p in shipped)} kernels' cache in the wheel", flush=True)
+    return folder / "bin" / "mesoloop", package, shipped
 
 
-def clear_cache(package):
-    """Delete numba's cache files of the installed package (a fresh install's state)."""
+def cache_files(package):
+    """numba's cache files in the installed package: {path: bytes}."""
+    return {p: p.read_bytes() for p in package.rglob("__pycache__/*.nb[ic]")}
+
+
+def reset_cache(package, shipped):
+    """The package's cache as the install left it (``shipped``, from :func:`cache_files`):
+    what calls added is deleted, what they changed is put back. Returns the number of
+    files deleted."""
     n = 0
     for p in package.rglob("__pycache__/*.nb[ic]"):
-        p.unlink()
-        n += 1
+        if p not in shipped:
+            p.unlink()
+            n += 1
+    for p, data in shipped.items():
+        if not p.is_file() or p.read_bytes() != data:
+            p.write_bytes(data)
     return n
 
 
@@ -147,7 +166,7 @@ def main():
             envs[args.against] = make_env(tmp / "venv-old", src)
 
         # the image: rendered with the cache elsewhere, so the package's stays empty
-        exe, package = envs["this checkout"]
+        exe, package, _ = envs["this checkout"]
         image = tmp / "example.png"
         subprocess.run([str(exe), "render", "--example", "-o", str(image)],
                        env={**env, "NUMBA_CACHE_DIR": str(tmp / "render-cache")},
@@ -162,8 +181,8 @@ def main():
               f"{os.cpu_count()} CPUs; {load()}")
         rows = []
         for name, argv in commands.items():
-            for label, (exe, package) in envs.items():
-                clear_cache(package)
+            for label, (exe, package, shipped) in envs.items():
+                reset_cache(package, shipped)
                 outs = [tmp / f"{label.replace(' ', '_')}-{name}-{k}" for k in (1, 2)]
                 first = timed([str(exe), *argv(str(outs[0]))], env, tmp)
                 second = timed([str(exe), *argv(str(outs[1]))], env, tmp)
@@ -172,12 +191,12 @@ def main():
                       f"first/second {first / second:5.1f}  target {TARGETS[name]:4.1f} s: "
                       f"{'met' if first <= TARGETS[name] else 'NOT met'}", flush=True)
         if args.read_only:
-            exe, package = envs["this checkout"]
-            clear_cache(package)
+            exe, package, shipped = envs["this checkout"]
+            reset_cache(package, {})
             first, second, cached = read_only_calls(exe, package, commands["network"], env, tmp)
             print(f"  network   read-only      first {first:6.1f} s  second {second:5.1f} s  "
                   f"first/second {first / second:5.1f}  ({cached} index files under "
-                  f"~/.cache/numba, {clear_cache(package)} in the package)")
+                  f"~/.cache/numba, {reset_cache(package, shipped)} in the package)")
         if args.against:
             for name in commands:
                 new = next(r for r in rows if r[0] == name and r[1] == "this checkout")

@@ -1,6 +1,6 @@
 """What a mesoloop command compiles on its first call, kernel by kernel.
 
-    python benchmarks/compile_times.py [--all] [--signatures] -- network --example -o OUT
+    python benchmarks/compile_times.py [--all] [--signatures] [--installed-cache] -- network --example -o OUT
 
 Runs the command in this process with numba's cache sent to an empty temporary folder
 (``NUMBA_CACHE_DIR``, set before numba is imported; worker processes inherit it), so
@@ -16,7 +16,13 @@ it), then for each kernel:
 - ``n``: how many specialisations it got (a kernel called with other dtypes, layouts or
   literal values compiles again; ``--signatures`` lists them).
 
-Then the costliest of numba's library functions, by the kernel that pulled them in. The
+Then the costliest of numba's library functions, by the kernel that pulled them in.
+
+``--installed-cache`` leaves numba's cache where the installed package has it (what its
+wheel brought, ``build_backend/mesoloop_build.py``, and what earlier calls added): the
+command then reports only what a first call after that install still compiles (numba
+raises no compile event for a kernel it loads from its cache). Run it with the installed
+environment's Python, from outside the checkout. The
 numbers are seconds of wall time: on a busy machine they stretch with the load (printed).
 """
 
@@ -36,13 +42,17 @@ def main():
                     help="list the signatures of kernels compiled more than once")
     ap.add_argument("command", nargs=argparse.REMAINDER,
                     help="the mesoloop command line (after --)")
+    ap.add_argument("--installed-cache", action="store_true",
+                    help="use the installed package's cache as it is (what is left to compile)")
     args = ap.parse_args()
     argv = args.command[1:] if args.command[:1] == ["--"] else args.command
     if not argv:
         ap.error("give a mesoloop command after --")
 
-    cache = tempfile.mkdtemp(prefix="numba-cache-")
-    os.environ["NUMBA_CACHE_DIR"] = cache
+    cache = None
+    if not args.installed_cache:
+        cache = tempfile.mkdtemp(prefix="numba-cache-")
+        os.environ["NUMBA_CACHE_DIR"] = cache
     from numba.core import event
 
     stack = []
@@ -90,7 +100,8 @@ def main():
     except SystemExit as exc:
         code = exc.code
     finally:
-        shutil.rmtree(cache, ignore_errors=True)
+        if cache is not None:
+            shutil.rmtree(cache, ignore_errors=True)
     wall = time.perf_counter() - t0
     total = sum(top.values())
     print(f"\nmesoloop {' '.join(argv)}: {wall:.1f} s, of which {total:.1f} s compiling "
