@@ -37,7 +37,10 @@ is the engine's rate over the plain input's on 1 rank, ``two_over_one`` the engi
 rate over its 1-rank one. Sizes above ``--base`` disks (10,000) are tiles of the dense packing
 of ``--base`` disks (the copies side by side; a dense packing of 100,000 disks of its own takes
 the built-in engine ten times as long as one of 10,000). ``--sort-check`` adds the engine with LAMMPS's
-atom sorting on (``atom_modify sort 1000``) on 1 rank.
+atom sorting on (``atom_modify sort 1000``) on 1 rank. With more than one rank, each round
+starts by timing what two CPU-bound processes get at once against one after the other
+(``bench_ensemble.ceiling``; the JSON's ``two_process_ceiling``): the bound of the round's
+2-rank speed-ups on this machine at that time.
 
 ``--validate [--velocity V] [--packing NPZ] [--plot PNG] [--perturbed 3]`` instead runs both
 engines from one isotropic packing of ``--particles`` disks through the biaxial loading to
@@ -279,7 +282,16 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
             if sort_check:
                 runs.append(("engine", 1, 1000))
             rates = {}
+            ceilings = []
             for k in range(repeat):
+                if max(ranks) > 1:
+                    # what two busy processes get from this machine now, against one after
+                    # the other: the bound of any 2-rank speed-up in this round
+                    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+                    from bench_ensemble import ceiling
+                    ceilings.append(ceiling())
+                    print(f"  round {k + 1}: two CPU-bound processes at once get "
+                          f"{ceilings[-1]:.2f}x one after the other")
                 for model, r, sort_every in runs:
                     log = os.path.join(tmp, "log.lammps")
                     cmd = mpiexec_command(r, [sys.executable, os.path.abspath(__file__),
@@ -313,6 +325,8 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
                      "engine_over_plain_regions": one / summary["plain-regions, 1 rank"]["rate"],
                      "engine_over_plain_cpu": summary["engine, 1 rank"]["cpu_rate"]
                      / summary["plain, 1 rank"]["cpu_rate"]}
+            if ceilings:
+                entry["two_process_ceiling"] = ceilings
             if "engine, 2 ranks" in summary:
                 entry["two_over_one"] = summary["engine, 2 ranks"]["rate"] / one
                 entry["plain_two_over_one"] = summary["plain, 2 ranks"]["rate"] / plain
