@@ -24,7 +24,8 @@ agreement and speed.
   radii of the wall, made again at the start of every run command), not on all of them;
   every 100 steps a ``fix halt`` looks for a disk outside a wall's group within half that
   margin of the wall, and if one is, the run stops at the end of that step and goes on with
-  new groups (exact as long as no disk approaches a wall by a radius in 100 steps).
+  new groups (exact as long as no disk approaches a wall by more than a radius in 100
+  steps).
 - Local damping: ``fix damping/cundall alpha alpha``, the last force fix.
 - The servo law runs inside LAMMPS, without Python in the step loop: ``compute reduce`` sums
   the wall fixes' contact arrays (each wall's force and number of contacts, over the ranks),
@@ -90,7 +91,7 @@ _SUM_COLUMNS = tuple((f"f_{_WALL_FIX[w]}[1]", f"f_{_WALL_FIX[w]}[{2 if w < 2 els
 
 # the disks each wall's fix sees: those within the groups' margin of it (2 of the largest
 # radii of the start), made again at the start of every run command; the guard looks every
-# _GUARD_EVERY steps for a disk outside come within half the margin
+# _GUARD_EVERY steps for a disk from outside a group come within half the margin of its wall
 _NEAR = tuple(f"mnear{w}" for w in range(4))
 _GUARD_EVERY = 100
 
