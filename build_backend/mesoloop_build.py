@@ -74,7 +74,10 @@ def _add_cache(wheel, script=HERE / "precompile.py"):
             zf.extractall(tree)
             names = zf.namelist()
         env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-        env["PYTHONPATH"] = str(tree)
+        # the wheel's files first, then what the build environment set: pip's isolated
+        # environment reaches its packages (numba, numpy, ...) through PYTHONPATH
+        env["PYTHONPATH"] = os.pathsep.join([str(tree)] + [
+            p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
         env["PYTHONDONTWRITEBYTECODE"] = "1"
         out = subprocess.run([sys.executable, str(script), str(Path(tmp) / "work")],
                              env=env, cwd=tmp, capture_output=True, text=True)

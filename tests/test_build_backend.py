@@ -2,8 +2,9 @@
 
 A plain wheel of this checkout (setuptools's), the backend's step that runs first calls on
 the unpacked wheel and adds numba's cache to it (here with a small script that calls one
-kernel, in place of ``precompile.py``), then the wheel installed with pip into a new
-environment elsewhere: the kernel loads from the shipped cache, with no compilation.
+kernel, in place of ``precompile.py``, with the build environment's PYTHONPATH, as pip
+sets it), then the wheel installed with pip into a new environment elsewhere: the kernel
+loads from the shipped cache, with no compilation.
 """
 
 import base64
@@ -11,6 +12,7 @@ import csv
 import hashlib
 import importlib.util
 import io
+import os
 import subprocess
 import sys
 import textwrap
@@ -52,9 +54,22 @@ def wheel(tmp_path_factory):
     (path,) = tmp.glob("mesoloop-*.whl")
     with zipfile.ZipFile(path) as zf:
         assert not [n for n in zf.namelist() if n.endswith((".nbi", ".nbc"))]
+    # pip's isolated build environment reaches its packages through PYTHONPATH: the first
+    # calls must see it (here a module only that path holds) beside the wheel's files
+    build_env = tmp / "build-env"
+    build_env.mkdir()
+    (build_env / "_mesoloop_build_env_marker.py").write_text("")
     script = tmp / "first_call.py"
-    script.write_text(FIRST_CALL)
-    _backend()._add_cache(path, script)
+    script.write_text("import _mesoloop_build_env_marker\n" + FIRST_CALL)
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = str(build_env)
+    try:
+        _backend()._add_cache(path, script)
+    finally:
+        if old is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = old
     return path
 
 
