@@ -9,7 +9,9 @@ machines with two cores or more (they compile mostly different kernels; numba's 
 a kernel both compile keeps one process's entry, and the last command, which runs alone,
 compiles what is missing).
 
-- the loops of the bundled example network; its image rendered and recognised;
+- the loops of the bundled example network; its image rendered and recognised, also at
+  twice the scale (1.5 Mpx: the large images' path); the loops of a triangular lattice of
+  10,000 disks (the large networks' path of the crossing test);
 - the demo simulation on numba's threads with FIRE relaxation (the threaded engine that
   ``threads = "auto"`` times from 2,000 disks on);
 - the demo study: simulation (serial engine), every measure, images, statistics, report.
@@ -29,10 +31,16 @@ def mesoloop(*args):
 def main(work):
     work = Path(work)
     work.mkdir(parents=True, exist_ok=True)
+    lattice = triangular_lattice(work, 100)
     first = [
         [mesoloop("network", "--example", "-o", str(work / "net")),
          mesoloop("render", "--example", "-o", str(work / "example.png")),
-         mesoloop("image", str(work / "example.png"), "-o", str(work / "img"))],
+         mesoloop("image", str(work / "example.png"), "-o", str(work / "img")),
+         mesoloop("render", "--example", "--px-per-diameter", "40",
+                  "-o", str(work / "example40.png")),
+         mesoloop("image", str(work / "example40.png"), "-o", str(work / "img40")),
+         mesoloop("network", "--particles", str(lattice[0]), "--contacts", str(lattice[1]),
+                  "-o", str(work / "lattice"))],
         [mesoloop("simulate", "--preset", "demo", "--set", "integration.threads=yes",
                   "--set", "protocol.isotropic_relaxation=fire", "--no-progress",
                   "-o", str(work / "threads"))],
@@ -55,6 +63,32 @@ def main(work):
         chain([c for ch in first for c in ch])
     chain(last)
     print(f"precompile: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+
+
+def triangular_lattice(work, n):
+    """An n x n triangular lattice of touching disks (1 mm), as the CSV files of
+    ``network --particles --contacts``; returns their paths."""
+    a = 1e-3
+    particles, contacts = work / "lattice_particles.csv", work / "lattice_contacts.csv"
+    with open(particles, "w") as fh:
+        fh.write("id,x,y,radius\n")
+        for j in range(n):
+            for i in range(n):
+                fh.write(f"{j * n + i},{(i + 0.5 * (j % 2)) * a!r},"
+                         f"{j * a * 3**0.5 / 2!r},{0.5 * a!r}\n")
+    with open(contacts, "w") as fh:
+        fh.write("i,j\n")
+        for j in range(n):
+            for i in range(n):
+                k = j * n + i
+                if i + 1 < n:
+                    fh.write(f"{k},{k + 1}\n")
+                if j + 1 < n:
+                    # the next row is shifted by half a spacing, left on even rows
+                    for di in ((-1, 0) if j % 2 == 0 else (0, 1)):
+                        if 0 <= i + di < n:
+                            fh.write(f"{k},{k + n + di}\n")
+    return particles, contacts
 
 
 def chain(commands):
