@@ -267,6 +267,8 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
     """The engine and the plain input on each number of ``ranks``, for each size (see the
     module notes); returns the JSON's dict."""
     from mesoloop.dem.lammps import mpiexec_command
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_ensemble import ceiling
     result = {"steps": steps, "sizes": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
@@ -287,8 +289,6 @@ def scaling(sizes, steps, ranks, repeat, base, sort_check):
                 if max(ranks) > 1:
                     # what two busy processes get from this machine now, against one after
                     # the other: the bound of any 2-rank speed-up in this round
-                    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-                    from bench_ensemble import ceiling
                     ceilings.append(ceiling())
                     print(f"  round {k + 1}: two CPU-bound processes at once get "
                           f"{ceilings[-1]:.2f}x one after the other")

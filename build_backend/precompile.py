@@ -17,7 +17,6 @@ compiles what is missing).
 - the demo study: simulation (serial engine), every measure, images, statistics, report.
 """
 
-import os
 import subprocess
 import sys
 import time
@@ -47,12 +46,10 @@ def main(work):
     ]
     last = [mesoloop("run", "--preset", "demo", "--measures", "all", "--no-progress",
                      "-o", str(work / "study"))]
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:
-        cores = os.cpu_count() or 1
+    from mesoloop._parallel import default_jobs  # the wheel's own, on PYTHONPATH
+
     t0 = time.perf_counter()
-    if cores >= 2:
+    if default_jobs() >= 2:
         # each chain in a process of its own: a shell-free chain of commands per process
         procs = [subprocess.Popen([sys.executable, __file__, "--chain", repr(chain)],
                                   stdout=subprocess.DEVNULL) for chain in first]

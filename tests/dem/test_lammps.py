@@ -264,7 +264,7 @@ def test_a_disk_from_far_meets_the_wall_its_fix_did_not_see(monkeypatch):
     def thrown(chunks):
         e = make(np.array([[0.012, 0.0]]), np.array([r]), walls, friction=0.0)
         try:
-            v0 = 0.4 * e._near / (L._GUARD_EVERY * e.dt)  # 0.4 margin per guard interval
+            v0 = 0.4 * e._p["near_margin"] / (L._GUARD_EVERY * e.dt)  # 0.4 margin per guard interval
             e.close()
             e = make(np.array([[0.012, 0.0]]), np.array([r]), walls, friction=0.0,
                      velocity=[[-v0, 0.0]])

@@ -371,8 +371,6 @@ thickness
         self.dt = p["dt"]
         self.thickness = p["thickness"]
         self.critical_dt = p["critical_dt"]
-        # checkpoints of before the wall groups have no margin: 2 of the largest radii now
-        self._near = p.get("near_margin")
         self.step_count = 0
         self.mu = p["friction"]
         self._init_walls()
@@ -537,15 +535,15 @@ thickness
         # each wall's fix sees only the disks near it (group mnear<w>, kept by _regroup):
         # a wall fix costs a region test per disk of its group at every step, four passes
         # over all the disks otherwise (1.0 of the 1.5 ms of a step's fixes at 10,000 disks)
-        near = _num(self._near)
+        near = self._p["near_margin"]
         gaps = [f"x-radius-({_num(o[0])}+v_my0)", f"({_num(o[1])}+v_my1)-x-radius",
                 f"y-radius-({_num(o[2])}+v_my2)", f"({_num(o[3])}+v_my3)-y-radius"]
+        # the groups are filled by _regroup at the start of each run command ("empty" makes
+        # a group that is not there yet, and leaves one from a restart file as it is)
         for w in range(4):
             lines += [f"variable mgap{w} atom {gaps[w]}",
-                      f"variable mgin{w} atom v_mgap{w}<{near}"]
-        self._cmd(*lines)
-        lines = []
-        self._regroup()
+                      f"variable mgin{w} atom v_mgap{w}<{_num(near)}",
+                      f"group {_NEAR[w]} empty"]
         for w, (plane, move) in enumerate(planes):
             lines += [f"region mreg{w}g{g} plane {plane} side in move {move} units box",
                       (f"fix {_WALL_FIX[w]} {_NEAR[w]} wall/gran/region {wall_model} region "
@@ -555,7 +553,7 @@ thickness
         # of that step, exactly as it would go on) and :meth:`run` makes the groups again
         # before the rest of its steps. A disk then meets a wall inside its group unless it
         # approaches it by more than half the margin in _GUARD_EVERY steps.
-        half = _num(0.5 * self._near)
+        half = _num(0.5 * near)
         lines += [f"variable mgout{w} atom v_mgap{w}+gmask({_NEAR[w]})*1e30" for w in range(4)]
         lines += ["compute mgmin all reduce min " + " ".join(f"v_mgout{w}" for w in range(4)),
                   "variable mgtrip equal " + "||".join(f"(c_mgmin[{w + 1}]<{half})"
@@ -676,10 +674,8 @@ thickness
 
     def _regroup(self):
         """Make each wall's group again: the disks within the margin of it, now."""
-        # "empty" makes the group where it does not exist yet and leaves it as it is else
-        self._cmd(*[c for w in range(4) for c in (
-            f"group {_NEAR[w]} empty", f"group {_NEAR[w]} clear",
-            f"group {_NEAR[w]} variable mgin{w}")])
+        self._cmd(*[c for w in range(4) for c in (f"group {_NEAR[w]} clear",
+                                                  f"group {_NEAR[w]} variable mgin{w}")])
 
     def _setup_run(self):
         """``run 0``: LAMMPS's setup, so that forces, wall contacts and the servo are current."""
@@ -1190,8 +1186,8 @@ thickness
             setattr(self, k, state[f"s_{k}"].item())
         self.step_count = int(self.step_count)
         self.generation = int(self.generation) + 1
-        if self._near is None:
-            self._near = self._p["near_margin"] = 2.0 * float(np.max(self.radius))
+        # checkpoints of before the wall groups have no margin: 2 of the largest radii now
+        self._p.setdefault("near_margin", 2.0 * float(np.max(self.radius)))
         self._open(comm)
         path = tmp = None
         if self.rank == 0:
